@@ -1,0 +1,637 @@
+//! Graph validation, in two passes:
+//! - [`check_structure`] needs only the file: ids, connections, cycles, port dtype/shape.
+//! - [`check_environment`] also resolves executables and asks each for its [`Contract`],
+//!   then checks params, required inputs, model files and port types against it.
+
+use super::diag::Reporter;
+use super::spec::{DTypeSet, Dim, NodeSpec, OutputSpec, shape_to_string};
+use super::{Diagnostics, Graph, split_port};
+use crate::contract::{Contract, ParamKind};
+use crate::tensor::{DType, MAX_RANK};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Environment variables the supervisor sets; a graph may not override them.
+pub const RESERVED_ENV_PREFIX: &str = "GRADEFLOW_";
+const MAX_QUEUE: usize = 1024;
+
+fn valid_ident(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= 64
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+const IDENT_RULE: &str = "use 1-64 characters from [A-Za-z0-9_-]";
+
+pub fn check_structure(graph: &Graph) -> Diagnostics {
+    let mut rep = graph.reporter();
+    let meta = &graph.spec.graph;
+    let name = &meta.get_ref().name;
+    if !valid_ident(name.get_ref()) {
+        rep.error(
+            name.span(),
+            "graph.name",
+            format!("invalid graph name {:?}: {IDENT_RULE}", name.get_ref()),
+        );
+    }
+    if graph.spec.node.is_empty() {
+        rep.error(
+            meta.span(),
+            "node",
+            "the graph has no nodes: add a [[node]] table",
+        );
+    }
+
+    let mut first_seen: HashMap<&str, usize> = HashMap::new();
+    for node in &graph.spec.node {
+        let n = node.get_ref();
+        let id = n.id.get_ref().as_str();
+        let key = format!("node.{id}");
+        if !valid_ident(id) {
+            rep.error(
+                n.id.span(),
+                format!("{key}.id"),
+                format!("invalid node id {id:?}: {IDENT_RULE}"),
+            );
+        }
+        if let Some(&first) = first_seen.get(id) {
+            let (line, _) = super::diag::line_col(&graph.source, first);
+            rep.error(
+                n.id.span(),
+                format!("{key}.id"),
+                format!("duplicate node id {id:?} (first defined on line {line})"),
+            );
+        } else {
+            first_seen.insert(id, n.id.span().start);
+        }
+        if n.exec.get_ref().trim().is_empty() {
+            rep.error(n.exec.span(), format!("{key}.exec"), "`exec` is empty");
+        }
+        for (k, v) in &n.env {
+            if k.starts_with(RESERVED_ENV_PREFIX) {
+                rep.error(
+                    v.span(),
+                    format!("{key}.env.{k}"),
+                    format!("{RESERVED_ENV_PREFIX}* variables are set by the supervisor"),
+                );
+            }
+        }
+        for (oname, out) in &n.outputs {
+            check_output(
+                &mut rep,
+                &format!("{key}.outputs.{oname}"),
+                oname,
+                out.get_ref(),
+                out.span(),
+            );
+        }
+        check_inputs(graph, &mut rep, n, &key);
+        if let Some(r) = &n.restart {
+            let spec = r.get_ref();
+            if spec.backoff_ms > spec.max_backoff_ms {
+                rep.error(
+                    r.span(),
+                    format!("{key}.restart.backoff_ms"),
+                    format!(
+                        "backoff_ms ({}) exceeds max_backoff_ms ({})",
+                        spec.backoff_ms, spec.max_backoff_ms
+                    ),
+                );
+            }
+        }
+        if let Some(a) = &n.align
+            && !(1..=60_000).contains(&a.get_ref().timeout_ms)
+        {
+            rep.error(
+                a.span(),
+                format!("{key}.align.timeout_ms"),
+                "timeout_ms must be between 1 and 60000",
+            );
+        }
+    }
+    check_cycles(graph, &mut rep);
+    rep.out
+}
+
+fn check_output(
+    rep: &mut Reporter,
+    key: &str,
+    name: &str,
+    out: &OutputSpec,
+    span: std::ops::Range<usize>,
+) {
+    if !valid_ident(name) {
+        rep.error(
+            span.clone(),
+            key,
+            format!("invalid output name {name:?}: {IDENT_RULE}"),
+        );
+    }
+    if out.shape.len() > MAX_RANK {
+        rep.error(
+            span.clone(),
+            format!("{key}.shape"),
+            format!("rank {} exceeds the maximum of {MAX_RANK}", out.shape.len()),
+        );
+    }
+    for d in &out.shape {
+        match d {
+            Dim::Fixed(0) => rep.error(
+                span.clone(),
+                format!("{key}.shape"),
+                "dimensions must be ≥ 1",
+            ),
+            Dim::Symbol(s) if !valid_ident(s) => rep.error(
+                span.clone(),
+                format!("{key}.shape"),
+                format!("invalid symbolic dimension {s:?}: {IDENT_RULE}"),
+            ),
+            _ => {}
+        }
+    }
+    if let (Some(fixed), Some(max)) = (out.fixed_bytes(), out.max_bytes)
+        && max < fixed
+    {
+        rep.error(
+            span,
+            format!("{key}.max_bytes"),
+            format!("max_bytes ({max}) is smaller than the fixed shape needs ({fixed})"),
+        );
+    }
+}
+
+fn check_inputs(graph: &Graph, rep: &mut Reporter, n: &NodeSpec, key: &str) {
+    // Symbol bindings are shared by all inputs of one node: ["H","W"] must agree across them.
+    let mut bindings = HashMap::new();
+    for (iname, input) in &n.inputs {
+        let ikey = format!("{key}.inputs.{iname}");
+        let span = input.span();
+        let spec = &input.get_ref().0;
+        if !valid_ident(iname) {
+            rep.error(
+                span.clone(),
+                &ikey,
+                format!("invalid input name {iname:?}: {IDENT_RULE}"),
+            );
+        }
+        if !(1..=MAX_QUEUE).contains(&spec.queue) {
+            rep.error(
+                span.clone(),
+                format!("{ikey}.queue"),
+                format!(
+                    "queue must be between 1 and {MAX_QUEUE}, got {}",
+                    spec.queue
+                ),
+            );
+        }
+        let Some(from) = &spec.from else {
+            if spec.required {
+                rep.error(
+                    span.clone(),
+                    &ikey,
+                    "required input is not connected: set `from = \"node/output\"` or `required = false`",
+                );
+            }
+            continue;
+        };
+        let Some((src, port)) = split_port(from.get_ref()) else {
+            rep.error(
+                span.clone(),
+                &ikey,
+                format!("{:?} is not of the form \"node/output\"", from.get_ref()),
+            );
+            continue;
+        };
+        let Some(producer) = graph.node(src) else {
+            let known: Vec<&str> = graph.nodes().map(|n| n.id.get_ref().as_str()).collect();
+            rep.error(
+                span.clone(),
+                &ikey,
+                format!("unknown node {src:?} (nodes: {})", known.join(", ")),
+            );
+            continue;
+        };
+        let Some(out) = producer.outputs.get(port) else {
+            let known: Vec<&str> = producer.outputs.keys().map(String::as_str).collect();
+            rep.error(
+                span.clone(),
+                &ikey,
+                format!(
+                    "node {src:?} has no output {port:?} (outputs: {})",
+                    if known.is_empty() {
+                        "none".to_string()
+                    } else {
+                        known.join(", ")
+                    }
+                ),
+            );
+            continue;
+        };
+        if let Err(msg) = port_accepts(
+            spec.dtype.as_ref(),
+            spec.shape.as_deref(),
+            out.get_ref(),
+            &mut bindings,
+        ) {
+            rep.error(
+                span.clone(),
+                &ikey,
+                format!("{msg} (from {:?})", from.get_ref()),
+            );
+        }
+    }
+}
+
+/// Whether an input that expects `dtype`/`shape` can take what `out` produces.
+pub fn port_accepts(
+    dtype: Option<&DTypeSet>,
+    shape: Option<&[Dim]>,
+    out: &OutputSpec,
+    bindings: &mut HashMap<String, Dim>,
+) -> Result<(), String> {
+    if let Some(want) = dtype
+        && !want.contains(out.dtype)
+    {
+        return Err(format!(
+            "dtype mismatch: expects {want}, producer outputs {}",
+            out.dtype
+        ));
+    }
+    if let Some(want) = shape {
+        unify(want, &out.shape, bindings).map_err(|why| {
+            format!(
+                "shape mismatch: expects {}, producer outputs {} ({why})",
+                shape_to_string(want),
+                shape_to_string(&out.shape)
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// Unify an expected shape with an actual one; symbols bind on first use.
+fn unify(want: &[Dim], got: &[Dim], bindings: &mut HashMap<String, Dim>) -> Result<(), String> {
+    if want.len() != got.len() {
+        return Err(format!("rank {} vs {}", want.len(), got.len()));
+    }
+    for (i, (w, g)) in want.iter().zip(got).enumerate() {
+        let w = match w {
+            Dim::Symbol(s) => match bindings.get(s) {
+                Some(bound) => bound.clone(),
+                None => {
+                    bindings.insert(s.clone(), g.clone());
+                    continue;
+                }
+            },
+            fixed => fixed.clone(),
+        };
+        if let (Dim::Fixed(a), Dim::Fixed(b)) = (&w, g)
+            && a != b
+        {
+            return Err(format!("dim {i}: {a} vs {b}"));
+        }
+    }
+    Ok(())
+}
+
+fn check_cycles(graph: &Graph, rep: &mut Reporter) {
+    use petgraph::graphmap::DiGraphMap;
+    let mut g: DiGraphMap<&str, ()> = DiGraphMap::new();
+    for n in graph.nodes() {
+        g.add_node(n.id.get_ref());
+        for input in n.inputs.values() {
+            if let Some(from) = &input.get_ref().0.from
+                && let Some((src, _)) = split_port(from.get_ref())
+                && graph.node(src).is_some()
+            {
+                g.add_edge(src, n.id.get_ref(), ());
+            }
+        }
+    }
+    if let Err(cycle) = petgraph::algo::toposort(&g, None) {
+        let id = cycle.node_id();
+        if let Some(node) = graph
+            .spec
+            .node
+            .iter()
+            .find(|n| n.get_ref().id.get_ref() == id)
+        {
+            let members: Vec<&str> = petgraph::algo::tarjan_scc(&g)
+                .into_iter()
+                .find(|scc| scc.contains(&id))
+                .unwrap_or_default();
+            rep.error(
+                node.get_ref().id.span(),
+                format!("node.{id}.inputs"),
+                format!("the graph has a cycle through {}", members.join(" → ")),
+            );
+        }
+    }
+}
+
+/// Where a node's executable lives: a path relative to the graph file when `exec` contains
+/// `/`, else a workspace binary next to the running binary, else a program on `PATH`.
+pub fn resolve_exec(graph: &Graph, exec: &str) -> Result<PathBuf, String> {
+    if exec.contains('/') {
+        let p = graph.dir().join(exec);
+        return if is_executable(&p) {
+            Ok(p)
+        } else {
+            Err(format!(
+                "executable {} not found or not executable",
+                p.display()
+            ))
+        };
+    }
+    let mut dirs = bin_dirs();
+    if let Some(path) = std::env::var_os("PATH") {
+        dirs.extend(std::env::split_paths(&path));
+    }
+    dirs.iter()
+        .map(|d| d.join(exec))
+        .find(|p| is_executable(p))
+        .ok_or_else(|| {
+            format!(
+                "executable {exec:?} not found next to this binary or on PATH \
+                 (build the workspace: cargo build --release --workspace)"
+            )
+        })
+}
+
+/// Directories holding workspace binaries: `$GRADEFLOW_BIN_DIR`, then the running binary's
+/// directory (and its parent when running from `target/*/deps`, as tests do).
+pub fn bin_dirs() -> Vec<PathBuf> {
+    let mut dirs = vec![];
+    if let Some(d) = std::env::var_os("GRADEFLOW_BIN_DIR") {
+        dirs.push(PathBuf::from(d));
+    }
+    if let Ok(exe) = std::env::current_exe()
+        && let Some(dir) = exe.parent()
+    {
+        dirs.push(dir.to_path_buf());
+        if dir.ends_with("deps")
+            && let Some(up) = dir.parent()
+        {
+            dirs.push(up.to_path_buf());
+        }
+    }
+    dirs
+}
+
+fn is_executable(p: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    p.metadata()
+        .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+        .unwrap_or(false)
+}
+
+/// Ask an SDK node binary for its contract (`exe --contract`), with a timeout.
+pub fn query_contract(exe: &Path) -> Result<Contract, String> {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(exe)
+        .arg("--contract")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot run {} --contract: {e}", exe.display()))?;
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    loop {
+        match child.try_wait() {
+            Ok(Some(_)) => break,
+            Ok(None) if std::time::Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
+            _ => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(format!(
+                    "{} --contract did not answer within 5 s (set `contract = false` for non-SDK executables)",
+                    exe.display()
+                ));
+            }
+        }
+    }
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    if !out.status.success() {
+        return Err(format!(
+            "{} --contract failed ({}): {} (set `contract = false` for non-SDK executables)",
+            exe.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| {
+        format!(
+            "{} --contract printed an invalid contract: {e}",
+            exe.display()
+        )
+    })
+}
+
+/// Resolve every executable and check every node against its contract.
+pub fn check_environment(graph: &Graph) -> Diagnostics {
+    let mut rep = graph.reporter();
+    let mut contracts = BTreeMap::new();
+    for node in &graph.spec.node {
+        let n = node.get_ref();
+        let id = n.id.get_ref();
+        match resolve_exec(graph, n.exec.get_ref()) {
+            Err(msg) => rep.error(n.exec.span(), format!("node.{id}.exec"), msg),
+            Ok(exe) if n.contract => match query_contract(&exe) {
+                Ok(c) => {
+                    contracts.insert(id.clone(), c);
+                }
+                Err(msg) => rep.error(n.exec.span(), format!("node.{id}.exec"), msg),
+            },
+            Ok(_) => {}
+        }
+    }
+    for (id, contract) in &contracts {
+        if let Some(node) = graph.node(id) {
+            check_contract(graph, node, contract, &mut rep);
+        }
+    }
+    rep.out
+}
+
+/// Check one node of the graph against its contract.
+pub fn check_contract(graph: &Graph, n: &NodeSpec, c: &Contract, rep: &mut Reporter) {
+    let id = n.id.get_ref();
+    let key = format!("node.{id}");
+    let kind = &c.kind;
+    for (pname, v) in &n.params {
+        let pkey = format!("{key}.params.{pname}");
+        let Some(p) = c.find_param(pname) else {
+            let known: Vec<&str> = c.params.iter().map(|p| p.name.as_str()).collect();
+            rep.error(
+                v.span(),
+                pkey,
+                format!(
+                    "unknown param for node kind {kind:?} (it takes: {})",
+                    known.join(", ")
+                ),
+            );
+            continue;
+        };
+        if !p.accepts(v.get_ref()) {
+            rep.error(
+                v.span(),
+                &pkey,
+                format!("expected {:?}, got {}", p.kind, v.get_ref().type_str()),
+            );
+        } else if p.kind == ParamKind::Path
+            && let Some(file) = v.get_ref().as_str()
+            && !graph.dir().join(file).exists()
+        {
+            rep.error(
+                v.span(),
+                &pkey,
+                format!("file {} does not exist", graph.dir().join(file).display()),
+            );
+        }
+    }
+    for p in c.params.iter().filter(|p| p.required) {
+        if !n.params.contains_key(&p.name) {
+            rep.error(
+                n.id.span(),
+                format!("{key}.params.{}", p.name),
+                format!("required param missing for node kind {kind:?}: {}", p.help),
+            );
+        }
+    }
+
+    for (iname, input) in &n.inputs {
+        if !c.any_inputs && !c.inputs.iter().any(|p| &p.name == iname) {
+            let known: Vec<&str> = c.inputs.iter().map(|p| p.name.as_str()).collect();
+            rep.error(
+                input.span(),
+                format!("{key}.inputs.{iname}"),
+                format!(
+                    "node kind {kind:?} has no input {iname:?} (inputs: {})",
+                    known.join(", ")
+                ),
+            );
+        }
+    }
+    let mut bindings = HashMap::new();
+    for p in &c.inputs {
+        let ikey = format!("{key}.inputs.{}", p.name);
+        let connected = n.inputs.get(&p.name).and_then(|i| {
+            let from = i.get_ref().0.from.as_ref()?;
+            let (src, port) = split_port(from.get_ref())?;
+            Some((i.span(), graph.output(src, port)?))
+        });
+        match connected {
+            None if p.required && !n.inputs.contains_key(&p.name) => rep.error(
+                n.id.span(),
+                ikey,
+                format!("required input of node kind {kind:?} is not connected"),
+            ),
+            Some((span, out)) => {
+                if let Err(msg) =
+                    port_accepts(p.dtype.as_ref(), p.shape.as_deref(), out, &mut bindings)
+                {
+                    rep.error(
+                        span,
+                        ikey,
+                        format!("{msg} (contract of node kind {kind:?})"),
+                    );
+                }
+            }
+            None => {}
+        }
+    }
+
+    for (oname, out) in &n.outputs {
+        let okey = format!("{key}.outputs.{oname}");
+        let Some(p) = c.outputs.iter().find(|p| &p.name == oname) else {
+            let known: Vec<&str> = c.outputs.iter().map(|p| p.name.as_str()).collect();
+            rep.error(
+                out.span(),
+                okey,
+                format!(
+                    "node kind {kind:?} has no output {oname:?} (outputs: {})",
+                    known.join(", ")
+                ),
+            );
+            continue;
+        };
+        if let Err(msg) = output_matches_contract(graph, n, p, out.get_ref()) {
+            rep.error(
+                out.span(),
+                okey,
+                format!("{msg} (contract of node kind {kind:?})"),
+            );
+        }
+    }
+    for p in &c.outputs {
+        if p.required && !n.outputs.contains_key(&p.name) {
+            rep.error(
+                n.id.span(),
+                format!("{key}.outputs.{}", p.name),
+                "output not declared: add its dtype and shape so consumers can be checked",
+            );
+        }
+    }
+}
+
+fn output_matches_contract(
+    graph: &Graph,
+    n: &NodeSpec,
+    p: &crate::contract::PortContract,
+    out: &OutputSpec,
+) -> Result<(), String> {
+    let param =
+        |name: &str| -> Option<toml::Value> { n.params.get(name).map(|v| v.get_ref().clone()) };
+    let mut bindings = HashMap::new();
+    port_accepts(p.dtype.as_ref(), p.shape.as_deref(), out, &mut bindings)?;
+    if let Some(dp) = &p.dtype_param
+        && let Some(v) = param(dp)
+    {
+        let d = v.as_str().and_then(DType::from_name);
+        if d != Some(out.dtype) {
+            return Err(format!(
+                "declared dtype {} but param {dp:?} = {v}",
+                out.dtype
+            ));
+        }
+    }
+    if let Some(sp) = &p.shape_param
+        && let Some(v) = param(sp)
+    {
+        let dims: Option<Vec<Dim>> = v.as_array().map(|a| {
+            a.iter()
+                .filter_map(|x| {
+                    x.as_integer()
+                        .and_then(|i| u64::try_from(i).ok())
+                        .map(Dim::Fixed)
+                })
+                .collect()
+        });
+        if dims.as_deref() != Some(out.shape.as_slice()) {
+            return Err(format!(
+                "declared shape {} but param {sp:?} = {v}",
+                shape_to_string(&out.shape)
+            ));
+        }
+    }
+    if let Some(input) = &p.same_as
+        && let Some(i) = n.inputs.get(input)
+        && let Some(from) = &i.get_ref().0.from
+        && let Some((src, port)) = split_port(from.get_ref())
+        && let Some(up) = graph.output(src, port)
+        && (up.dtype != out.dtype || up.shape != out.shape)
+    {
+        return Err(format!(
+            "declared {}{} but it must equal input {input:?}: {}{}",
+            out.dtype,
+            shape_to_string(&out.shape),
+            up.dtype,
+            shape_to_string(&up.shape)
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,175 @@
+//! Graph files: parsing with source locations, validation, DOT output.
+
+pub mod check;
+pub mod diag;
+pub mod dot;
+pub mod spec;
+
+pub use diag::{Diagnostic, Diagnostics, Severity};
+pub use spec::{
+    AlignPolicy, AlignSpec, Dim, GraphSpec, InputTable, NodeSpec, OutputSpec, Overflow,
+    RestartPolicy, RestartSpec, WakeMode,
+};
+
+use diag::Reporter;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum GraphError {
+    #[error("cannot read graph file {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Invalid(Diagnostics),
+}
+
+/// A parsed graph file whose structure has been validated.
+#[derive(Debug, Clone)]
+pub struct Graph {
+    pub path: PathBuf,
+    pub source: String,
+    pub spec: GraphSpec,
+    /// Warnings found while loading (errors make loading fail).
+    pub warnings: Diagnostics,
+}
+
+/// One consumer of an output: the node, its input name, and the input's settings.
+pub struct Consumer<'g> {
+    pub node: &'g NodeSpec,
+    pub input: &'g str,
+    pub spec: &'g InputTable,
+}
+
+impl Graph {
+    pub fn load(path: impl AsRef<Path>) -> Result<Graph, GraphError> {
+        let path = path.as_ref();
+        let source = std::fs::read_to_string(path).map_err(|source| GraphError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Graph::parse(path, source).map_err(GraphError::Invalid)
+    }
+
+    /// Parse and check the structure (everything that needs no executable).
+    pub fn parse(path: impl AsRef<Path>, source: String) -> Result<Graph, Diagnostics> {
+        let path = path.as_ref().to_path_buf();
+        let spec = parse_spec(&path, &source)?;
+        let mut graph = Graph {
+            path,
+            source,
+            spec,
+            warnings: Diagnostics::default(),
+        };
+        let diags = check::check_structure(&graph);
+        if diags.has_errors() {
+            return Err(diags);
+        }
+        graph.warnings = diags;
+        Ok(graph)
+    }
+
+    pub fn name(&self) -> &str {
+        self.spec.graph.get_ref().name.get_ref()
+    }
+
+    /// Directory that relative paths in the file are resolved against.
+    pub fn dir(&self) -> &Path {
+        self.path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."))
+    }
+
+    pub fn nodes(&self) -> impl Iterator<Item = &NodeSpec> {
+        self.spec.node.iter().map(|n| n.get_ref())
+    }
+
+    pub fn node(&self, id: &str) -> Option<&NodeSpec> {
+        self.nodes().find(|n| n.id.get_ref() == id)
+    }
+
+    pub fn output(&self, node: &str, output: &str) -> Option<&OutputSpec> {
+        self.node(node)?.outputs.get(output).map(|o| o.get_ref())
+    }
+
+    /// Every input connected to `node/output`.
+    pub fn consumers(&self, node: &str, output: &str) -> Vec<Consumer<'_>> {
+        let mut out = vec![];
+        for n in self.nodes() {
+            for (name, input) in &n.inputs {
+                let spec = &input.get_ref().0;
+                if let Some(from) = &spec.from
+                    && split_port(from.get_ref()) == Some((node, output))
+                {
+                    out.push(Consumer {
+                        node: n,
+                        input: name,
+                        spec,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    pub(crate) fn reporter(&self) -> Reporter<'_> {
+        Reporter::new(&self.path, &self.source)
+    }
+}
+
+/// `"node/output"` → `("node", "output")`.
+pub fn split_port(s: &str) -> Option<(&str, &str)> {
+    let (n, o) = s.split_once('/')?;
+    (!n.is_empty() && !o.is_empty() && !o.contains('/')).then_some((n, o))
+}
+
+fn parse_spec(path: &Path, source: &str) -> Result<GraphSpec, Diagnostics> {
+    let mut rep = Reporter::new(path, source);
+    let de = match toml::Deserializer::parse(source) {
+        Ok(de) => de,
+        Err(e) => {
+            let span = e.span().unwrap_or(0..0);
+            rep.error(span.clone(), key_at(source, span.start), e.message());
+            return Err(rep.out);
+        }
+    };
+    match serde_path_to_error::deserialize::<_, GraphSpec>(de) {
+        Ok(spec) => Ok(spec),
+        Err(e) => {
+            let span = e.inner().span().unwrap_or(0..0);
+            let path = e.path().to_string();
+            let key = if path == "." {
+                key_at(source, span.start)
+            } else {
+                path
+            };
+            rep.error(span, key, e.inner().message());
+            Err(rep.out)
+        }
+    }
+}
+
+/// Best-effort key name for a syntax error: the enclosing table header plus the key on that line.
+fn key_at(source: &str, offset: usize) -> String {
+    let offset = offset.min(source.len());
+    let line_start = source[..offset].rfind('\n').map_or(0, |i| i + 1);
+    let line = source[line_start..].lines().next().unwrap_or("");
+    let table = source[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim().to_string())
+        .filter(|k| !k.starts_with('['));
+    match (table, key) {
+        (Some(t), Some(k)) => format!("{t}.{k}"),
+        (Some(t), None) => t,
+        (None, Some(k)) => k,
+        (None, None) => "<file>".into(),
+    }
+}

@@ -1,0 +1,307 @@
+//! The graph file (`graph.toml`) as data. Fields that a diagnostic may point at keep their
+//! source span ([`Spanned`]), so every error can name its file, line and key.
+
+use crate::tensor::DType;
+use serde::de::{self, Deserializer, MapAccess, Visitor};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+use toml::Spanned;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphSpec {
+    pub graph: Spanned<GraphMeta>,
+    #[serde(default)]
+    pub node: Vec<Spanned<NodeSpec>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphMeta {
+    /// Namespaces the graph's shared-memory services: `gradeflow/<name>/...`.
+    pub name: Spanned<String>,
+    #[serde(default)]
+    pub description: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSpec {
+    pub id: Spanned<String>,
+    /// A workspace binary name, or a path (containing `/`) relative to the graph file.
+    pub exec: Spanned<String>,
+    #[serde(default)]
+    pub args: Vec<String>,
+    #[serde(default)]
+    pub env: BTreeMap<String, Spanned<String>>,
+    #[serde(default)]
+    pub params: BTreeMap<String, Spanned<toml::Value>>,
+    #[serde(default)]
+    pub inputs: BTreeMap<String, Spanned<InputSpec>>,
+    #[serde(default)]
+    pub outputs: BTreeMap<String, Spanned<OutputSpec>>,
+    #[serde(default)]
+    pub restart: Option<Spanned<RestartSpec>>,
+    #[serde(default)]
+    pub wake: WakeMode,
+    #[serde(default)]
+    pub align: Option<Spanned<AlignSpec>>,
+    /// Ask the executable for its contract (`--contract`) when checking the graph.
+    #[serde(default = "yes")]
+    pub contract: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl NodeSpec {
+    pub fn restart(&self) -> RestartSpec {
+        self.restart
+            .as_ref()
+            .map(|r| r.get_ref().clone())
+            .unwrap_or_default()
+    }
+
+    pub fn align(&self) -> AlignSpec {
+        self.align
+            .as_ref()
+            .map(|a| a.get_ref().clone())
+            .unwrap_or_default()
+    }
+
+    /// Source nodes have no connected inputs; `--frames N` limits what they emit.
+    pub fn is_source(&self) -> bool {
+        self.inputs.values().all(|i| i.get_ref().0.from.is_none())
+    }
+}
+
+/// How a consumer wakes up for new data.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WakeMode {
+    /// Sleep on an iceoryx2 WaitSet until a producer's event arrives.
+    #[default]
+    Waitset,
+    /// Busy-poll the subscribers: lowest latency, burns a core.
+    Spin,
+}
+
+/// What happens when a consumer's queue is full.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Overflow {
+    /// Lossless: the producer waits until the consumer has room (back-pressure).
+    #[default]
+    Block,
+    /// Latest-only ring: the oldest queued frame is dropped (and counted).
+    Latest,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputTable {
+    /// `"node/output"`; absent for an input that is declared but not connected.
+    pub from: Option<Spanned<String>>,
+    #[serde(default = "default_queue")]
+    pub queue: usize,
+    #[serde(default)]
+    pub overflow: Overflow,
+    /// A declared input without `from` fails the check unless it is optional.
+    #[serde(default = "yes")]
+    pub required: bool,
+    /// Expected element type(s); checked against the producer's output.
+    #[serde(default)]
+    pub dtype: Option<DTypeSet>,
+    /// Expected shape; symbolic dims match any extent, consistently within the node.
+    #[serde(default)]
+    pub shape: Option<Vec<Dim>>,
+}
+
+pub fn default_queue() -> usize {
+    4
+}
+
+/// An input: either the shorthand `name = "node/output"` or a table.
+#[derive(Debug, Clone)]
+pub struct InputSpec(pub InputTable);
+
+impl<'de> Deserialize<'de> for InputSpec {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = InputSpec;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("\"node/output\" or a table with `from`, `queue`, `overflow`")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<InputSpec, E> {
+                Ok(InputSpec(InputTable {
+                    // The span of the whole value is attached by the enclosing Spanned.
+                    from: Some(Spanned::new(0..0, v.to_string())),
+                    queue: default_queue(),
+                    overflow: Overflow::default(),
+                    required: true,
+                    dtype: None,
+                    shape: None,
+                }))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<InputSpec, A::Error> {
+                InputTable::deserialize(de::value::MapAccessDeserializer::new(map)).map(InputSpec)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    pub dtype: DType,
+    pub shape: Vec<Dim>,
+    /// Upper bound of the payload for symbolic shapes (sizes the shared-memory segment).
+    #[serde(default)]
+    pub max_bytes: Option<usize>,
+}
+
+impl OutputSpec {
+    /// Payload bytes when the shape is fully concrete.
+    pub fn fixed_bytes(&self) -> Option<usize> {
+        let mut n = self.dtype.size();
+        for d in &self.shape {
+            match d {
+                Dim::Fixed(v) => n = n.checked_mul(usize::try_from(*v).ok()?)?,
+                Dim::Symbol(_) => return None,
+            }
+        }
+        Some(n)
+    }
+}
+
+/// One dimension: a fixed extent or a symbol (`"N"`) that matches any extent.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Dim {
+    Fixed(u64),
+    Symbol(String),
+}
+
+impl fmt::Display for Dim {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Dim::Fixed(v) => write!(f, "{v}"),
+            Dim::Symbol(s) => f.write_str(s),
+        }
+    }
+}
+
+pub fn shape_to_string(shape: &[Dim]) -> String {
+    let dims: Vec<String> = shape.iter().map(Dim::to_string).collect();
+    format!("[{}]", dims.join(", "))
+}
+
+/// One dtype or a list of acceptable dtypes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum DTypeSet {
+    One(DType),
+    Any(Vec<DType>),
+}
+
+impl DTypeSet {
+    pub fn contains(&self, d: DType) -> bool {
+        match self {
+            DTypeSet::One(x) => *x == d,
+            DTypeSet::Any(v) => v.contains(&d),
+        }
+    }
+}
+
+impl fmt::Display for DTypeSet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DTypeSet::One(d) => write!(f, "{d}"),
+            DTypeSet::Any(v) => {
+                let names: Vec<&str> = v.iter().map(|d| d.name()).collect();
+                write!(f, "one of [{}]", names.join(", "))
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    #[default]
+    Never,
+    OnFailure,
+    Always,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RestartSpec {
+    #[serde(default)]
+    pub policy: RestartPolicy,
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// First delay before a restart; doubles with every consecutive restart.
+    #[serde(default = "default_backoff_ms")]
+    pub backoff_ms: u64,
+    #[serde(default = "default_max_backoff_ms")]
+    pub max_backoff_ms: u64,
+}
+
+fn default_max_restarts() -> u32 {
+    5
+}
+fn default_backoff_ms() -> u64 {
+    100
+}
+fn default_max_backoff_ms() -> u64 {
+    5000
+}
+
+impl Default for RestartSpec {
+    fn default() -> Self {
+        RestartSpec {
+            policy: RestartPolicy::default(),
+            max_restarts: default_max_restarts(),
+            backoff_ms: default_backoff_ms(),
+            max_backoff_ms: default_max_backoff_ms(),
+        }
+    }
+}
+
+/// What a node with several inputs does when a partner frame never arrives.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlignPolicy {
+    /// Discard the incomplete set (counted as unmatched).
+    #[default]
+    Drop,
+    /// Deliver what arrived, flagged `PARTIAL_INPUTS`; missing inputs are absent.
+    Partial,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlignSpec {
+    #[serde(default = "default_align_timeout_ms")]
+    pub timeout_ms: u64,
+    #[serde(default)]
+    pub policy: AlignPolicy,
+}
+
+fn default_align_timeout_ms() -> u64 {
+    200
+}
+
+impl Default for AlignSpec {
+    fn default() -> Self {
+        AlignSpec {
+            timeout_ms: default_align_timeout_ms(),
+            policy: AlignPolicy::default(),
+        }
+    }
+}

@@ -1,0 +1,30 @@
+//! gradeflow core: zero-copy tensor graphs over iceoryx2.
+//!
+//! - [`tensor`]: the tensor header every message carries.
+//! - [`graph`]: `graph.toml` parsing, checking and DOT output.
+//! - [`contract`]: what a node accepts and produces.
+//! - [`transport`]: iceoryx2 services derived from the graph.
+//! - [`node`]: the SDK node authors write against.
+//! - [`supervisor`]: starts, watches and restarts node processes.
+
+pub mod align;
+pub mod contract;
+pub mod error;
+pub mod graph;
+pub mod logging;
+pub mod node;
+pub mod stats;
+pub mod supervisor;
+pub mod tensor;
+pub mod transport;
+
+pub use error::{Error, Result};
+
+/// What a node author needs.
+pub mod prelude {
+    pub use crate::contract::{Contract, ParamContract, PortContract};
+    pub use crate::error::{Error, Result};
+    pub use crate::graph::Dim;
+    pub use crate::node::{FrameMeta, InputSet, Inputs, NodeContext, Output, Received, run_node};
+    pub use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
+}

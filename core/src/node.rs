@@ -1,0 +1,1053 @@
+//! The node SDK: what a node author writes against.
+//!
+//! ```no_run
+//! use gradeflow_core::prelude::*;
+//!
+//! fn main() -> std::process::ExitCode {
+//!     let contract = Contract::new("scale", "multiplies an f32 tensor")
+//!         .param(ParamContract::float("factor").default(2.0))
+//!         .input(PortContract::new("in").dtype(DType::F32))
+//!         .output(PortContract::new("out").same_as("in"));
+//!     run_node(contract, |ctx| {
+//!         let factor: f32 = ctx.param("factor")?;
+//!         let out = ctx.output("out")?;
+//!         let mut inputs = ctx.inputs()?;
+//!         while let Some(set) = inputs.recv()? {
+//!             let x = set.get("in")?;
+//!             let src = x.as_slice::<f32>()?;
+//!             out.publish_typed::<f32>(set.meta(), x.shape(), |dst| {
+//!                 for (d, s) in dst.iter_mut().zip(src) { *d = s * factor; }
+//!             })?;
+//!         }
+//!         Ok(())
+//!     })
+//! }
+//! ```
+//!
+//! A node is started by the supervisor, or by hand for debugging:
+//! `my-node --graph graph.toml --node scale`.
+
+use crate::align::{Aligned, Aligner, Drops};
+use crate::contract::Contract;
+use crate::error::{Error, Result};
+use crate::graph::{
+    Dim, Graph, InputTable, NodeSpec, OutputSpec, Overflow, WakeMode, check, split_port,
+};
+use crate::stats::{Latency, NodeStats};
+use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
+use crate::transport::{self, ConsumerPort, EdgeConfig, Ipc, ProducerPort};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::waitset::WaitSetRunResult;
+use serde::de::DeserializeOwned;
+use std::cell::RefCell;
+use std::process::ExitCode;
+use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// Environment the supervisor passes to every node.
+pub mod env {
+    pub const GRAPH: &str = "GRADEFLOW_GRAPH";
+    pub const NODE: &str = "GRADEFLOW_NODE";
+    pub const EPOCH: &str = "GRADEFLOW_EPOCH";
+    pub const MAX_FRAMES: &str = "GRADEFLOW_MAX_FRAMES";
+    pub const SUPERVISED: &str = "GRADEFLOW_SUPERVISED";
+}
+
+const STATS_INTERVAL: Duration = Duration::from_millis(200);
+/// How long a producer waits for its lossless consumers before the first frame.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Whether SIGINT or SIGTERM was received. iceoryx2's handler reports a signal once, so the
+/// answer is latched here for every caller.
+pub fn stop_requested() -> bool {
+    if !STOP.load(Ordering::Relaxed)
+        && iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+    {
+        STOP.store(true, Ordering::Relaxed);
+    }
+    STOP.load(Ordering::Relaxed)
+}
+
+fn latch_stop() {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Metadata that travels with a frame through the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameMeta {
+    pub frame_id: u64,
+    pub acq_time_ns: u64,
+    pub flags: u32,
+}
+
+impl FrameMeta {
+    /// A new source frame acquired now.
+    pub fn acquired_now(frame_id: u64) -> FrameMeta {
+        FrameMeta {
+            frame_id,
+            acq_time_ns: now_ns(),
+            flags: 0,
+        }
+    }
+}
+
+/// State shared by a node's context, inputs and outputs.
+struct Shared {
+    stats: RefCell<NodeStats>,
+    latency: RefCell<Latency>,
+    out_counts: RefCell<Vec<u64>>,
+    stats_pub: Publisher<Ipc, NodeStats, ()>,
+    last_stats: RefCell<Instant>,
+    backpressure_drops: Arc<AtomicU64>,
+}
+
+impl Shared {
+    fn record_frame(&self, latency_ns: Option<u64>) {
+        let now = now_ns();
+        let mut s = self.stats.borrow_mut();
+        if s.first_frame_ns == 0 {
+            s.first_frame_ns = now;
+        }
+        s.last_frame_ns = now;
+        if let Some(l) = latency_ns {
+            self.latency.borrow_mut().record(l);
+        }
+    }
+
+    fn add_drops(&self, d: Drops) {
+        let mut s = self.stats.borrow_mut();
+        s.dropped_stale += d.stale;
+        s.dropped_unmatched += d.unmatched;
+    }
+
+    fn maybe_publish(&self) {
+        if self.last_stats.borrow().elapsed() >= STATS_INTERVAL {
+            self.publish();
+        }
+    }
+
+    fn publish(&self) {
+        *self.last_stats.borrow_mut() = Instant::now();
+        let mut s = *self.stats.borrow();
+        s.frames_out = self.out_counts.borrow().iter().copied().max().unwrap_or(0);
+        s.dropped_backpressure = self.backpressure_drops.load(Ordering::Relaxed);
+        self.latency.borrow().fill(&mut s);
+        if let Err(e) = self.stats_pub.send_copy(s) {
+            tracing::debug!("cannot publish stats: {e:?}");
+        }
+    }
+}
+
+/// Everything a running node needs: its graph entry, params, ports and statistics.
+pub struct NodeContext {
+    graph: Graph,
+    index: usize,
+    contract: Contract,
+    epoch: u32,
+    frame_limit: Option<u64>,
+    args: Vec<String>,
+    iox: iceoryx2::node::Node<Ipc>,
+    shared: Rc<Shared>,
+    outputs: RefCell<Vec<Rc<OutputInner>>>,
+}
+
+/// Run a node: answers `--contract`, parses `--graph/--node`, sets up logging, runs `body`,
+/// sends end-of-stream on success and maps errors to a non-zero exit code.
+pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Result<()>) -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--contract") {
+        match serde_json::to_string_pretty(&contract) {
+            Ok(json) => {
+                println!("{json}");
+                return ExitCode::SUCCESS;
+            }
+            Err(e) => {
+                eprintln!("cannot serialise contract: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+    }
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        println!(
+            "{} — {}\n\nusage: {} --graph GRAPH.toml --node ID [node args]\n       {} --contract",
+            contract.kind, contract.summary, contract.kind, contract.kind
+        );
+        return ExitCode::SUCCESS;
+    }
+    crate::logging::init();
+    let mut ctx = match NodeContext::from_args(contract, args) {
+        Ok(ctx) => ctx,
+        Err(e) => {
+            tracing::error!("{e}");
+            return ExitCode::from(2);
+        }
+    };
+    let result = body(&mut ctx);
+    match result {
+        Ok(()) => {
+            ctx.finish();
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            tracing::error!("{e}");
+            ctx.shared.publish();
+            ExitCode::FAILURE
+        }
+    }
+}
+
+impl NodeContext {
+    fn from_args(contract: Contract, args: Vec<String>) -> Result<NodeContext> {
+        let mut graph_path = std::env::var(env::GRAPH).ok();
+        let mut node_id = std::env::var(env::NODE).ok();
+        let mut rest = vec![];
+        let mut it = args.into_iter();
+        while let Some(a) = it.next() {
+            match a.as_str() {
+                "--graph" => graph_path = it.next(),
+                "--node" => node_id = it.next(),
+                _ => rest.push(a),
+            }
+        }
+        let graph_path = graph_path.ok_or_else(|| {
+            Error::Usage(format!(
+                "no graph file: pass --graph FILE or set {}",
+                env::GRAPH
+            ))
+        })?;
+        let node_id = node_id.ok_or_else(|| {
+            Error::Usage(format!("no node id: pass --node ID or set {}", env::NODE))
+        })?;
+        let epoch = parse_env(env::EPOCH)?.unwrap_or(0);
+        let frame_limit = parse_env(env::MAX_FRAMES)?;
+        NodeContext::new(
+            Graph::load(graph_path)?,
+            &node_id,
+            contract,
+            epoch,
+            frame_limit,
+            rest,
+        )
+    }
+
+    /// Set up a node of `graph` in this process (what [`run_node`] does after parsing args).
+    pub fn new(
+        graph: Graph,
+        node_id: &str,
+        contract: Contract,
+        epoch: u32,
+        frame_limit: Option<u64>,
+        args: Vec<String>,
+    ) -> Result<NodeContext> {
+        let index = graph
+            .nodes()
+            .position(|n| n.id.get_ref() == node_id)
+            .ok_or_else(|| {
+                Error::Usage(format!("graph {:?} has no node {node_id:?}", graph.name()))
+            })?;
+        // The node refuses a graph entry that does not honour its contract.
+        let mut rep = graph.reporter();
+        check::check_contract(
+            &graph,
+            graph.nodes().nth(index).expect("index found"),
+            &contract,
+            &mut rep,
+        );
+        if rep.out.has_errors() {
+            return Err(Error::Contract(rep.out.to_string()));
+        }
+        stop_requested(); // installs iceoryx2's signal handler before any work starts
+        transport::quiet_iceoryx2();
+        let iox = transport::create_iox_node(&transport::iox_node_name(graph.name(), node_id))?;
+        let stats_pub = transport::open_stats_service(&iox, graph.name(), node_id)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| Error::transport("cannot create stats publisher", e))?;
+        let stats = NodeStats {
+            pid: std::process::id(),
+            epoch,
+            ..NodeStats::default()
+        };
+        let shared = Rc::new(Shared {
+            stats: RefCell::new(stats),
+            latency: RefCell::new(Latency::default()),
+            out_counts: RefCell::new(vec![]),
+            stats_pub,
+            last_stats: RefCell::new(Instant::now()),
+            backpressure_drops: Arc::new(AtomicU64::new(0)),
+        });
+        shared.publish();
+        Ok(NodeContext {
+            graph,
+            index,
+            contract,
+            epoch,
+            frame_limit,
+            args,
+            iox,
+            shared,
+            outputs: RefCell::new(vec![]),
+        })
+    }
+
+    pub fn id(&self) -> &str {
+        self.spec().id.get_ref()
+    }
+
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    pub fn spec(&self) -> &NodeSpec {
+        self.graph
+            .nodes()
+            .nth(self.index)
+            .expect("index checked at start")
+    }
+
+    /// Arguments from the graph's `args` (and the command line) not consumed by the SDK.
+    pub fn args(&self) -> &[String] {
+        &self.args
+    }
+
+    /// Restart epoch of this process (0 on first start).
+    pub fn epoch(&self) -> u32 {
+        self.epoch
+    }
+
+    /// `--frames N` of the supervisor: how many frames a source may emit.
+    pub fn frame_limit(&self) -> Option<u64> {
+        self.frame_limit
+    }
+
+    /// A param from the graph, else the contract's default.
+    pub fn param<T: DeserializeOwned>(&self, name: &str) -> Result<T> {
+        let err = |message: String| Error::Param {
+            name: name.into(),
+            message,
+        };
+        if let Some(v) = self.spec().params.get(name) {
+            return v
+                .get_ref()
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| err(e.message().to_string()));
+        }
+        match self
+            .contract
+            .find_param(name)
+            .and_then(|p| p.default.clone())
+        {
+            Some(v) => serde_json::from_value(v).map_err(|e| err(e.to_string())),
+            None => Err(err("not set in the graph and without a default".into())),
+        }
+    }
+
+    /// Whether the node should keep going (no SIGINT/SIGTERM).
+    pub fn running(&self) -> bool {
+        self.shared.maybe_publish();
+        !stop_requested()
+    }
+
+    /// Sleep, waking early on a stop request; returns whether the node should keep going.
+    pub fn sleep(&self, d: Duration) -> bool {
+        let until = Instant::now() + d;
+        loop {
+            self.shared.maybe_publish();
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return !stop_requested();
+            }
+            if self.iox.wait(left.min(STATS_INTERVAL)).is_err() {
+                latch_stop();
+                return false;
+            }
+        }
+    }
+
+    /// A pacer for sources: yields frame ids at `rate_hz` (0 = as fast as consumers take
+    /// them) until stopped or the supervisor's frame limit is reached.
+    pub fn pacer(&self, rate_hz: f64) -> Pacer {
+        let period = if rate_hz > 0.0 {
+            Duration::from_secs_f64(1.0 / rate_hz)
+        } else {
+            Duration::ZERO
+        };
+        Pacer {
+            period,
+            next: Instant::now(),
+            frame: 0,
+        }
+    }
+
+    /// The next source frame from `pacer`, or `None` when the node should stop.
+    pub fn next_frame(&self, pacer: &mut Pacer) -> Option<FrameMeta> {
+        if self.frame_limit.is_some_and(|n| pacer.frame >= n) {
+            return None;
+        }
+        let wait = pacer.next.saturating_duration_since(Instant::now());
+        if !self.sleep(wait) {
+            return None;
+        }
+        // A late frame does not cause a burst: the schedule restarts from now.
+        pacer.next = (pacer.next + pacer.period).max(Instant::now());
+        let meta = FrameMeta::acquired_now(pacer.frame);
+        pacer.frame += 1;
+        Some(meta)
+    }
+
+    pub fn output(&self, name: &str) -> Result<Output> {
+        let spec = self
+            .spec()
+            .outputs
+            .get(name)
+            .ok_or_else(|| {
+                Error::Port(format!(
+                    "node {:?} has no output {name:?} in the graph",
+                    self.id()
+                ))
+            })?
+            .get_ref()
+            .clone();
+        if let Some(existing) = self.outputs.borrow().iter().find(|o| o.name == name) {
+            return Ok(Output {
+                inner: existing.clone(),
+            });
+        }
+        let config = EdgeConfig::for_output(&self.graph, self.id(), name)?;
+        let drops = self.shared.backpressure_drops.clone();
+        let port = ProducerPort::open(&self.iox, config, move || {
+            if stop_requested() {
+                drops.fetch_add(1, Ordering::Relaxed);
+                return false;
+            }
+            // Blocked on a full lossless consumer: yield the core instead of spinning.
+            std::thread::sleep(Duration::from_micros(20));
+            true
+        })?;
+        let index = {
+            let mut counts = self.shared.out_counts.borrow_mut();
+            counts.push(0);
+            counts.len() - 1
+        };
+        let inner = Rc::new(OutputInner {
+            name: name.into(),
+            spec,
+            port,
+            epoch: self.epoch,
+            index,
+            seq: RefCell::new(0),
+            connected: RefCell::new(false),
+            finished: RefCell::new(false),
+            shared: self.shared.clone(),
+        });
+        self.outputs.borrow_mut().push(inner.clone());
+        Ok(Output { inner })
+    }
+
+    /// The node's connected inputs, aligned by frame id when there are several.
+    pub fn inputs(&self) -> Result<Inputs> {
+        let spec = self.spec();
+        let mut ports = vec![];
+        let mut listeners = vec![];
+        for (name, input) in &spec.inputs {
+            let table = &input.get_ref().0;
+            let Some((src, out)) = table.from.as_ref().and_then(|f| split_port(f.get_ref())) else {
+                continue;
+            };
+            let config = EdgeConfig::for_output(&self.graph, src, out)?;
+            let upstream = self
+                .graph
+                .output(src, out)
+                .cloned()
+                .ok_or_else(|| Error::Port(format!("{src}/{out} is not declared")))?;
+            let ConsumerPort {
+                subscriber,
+                listener,
+                ..
+            } = ConsumerPort::open(&self.iox, config.clone(), table.queue)?;
+            listeners.push(listener);
+            ports.push(InputPort {
+                name: name.clone(),
+                table: table.clone(),
+                upstream,
+                subscriber,
+                last: None,
+                rejected_logged: false,
+            });
+        }
+        if ports.is_empty() {
+            return Err(Error::Port(format!(
+                "node {:?} has no connected inputs",
+                self.id()
+            )));
+        }
+        let align = spec.align();
+        let latest = ports
+            .iter()
+            .map(|p| p.table.overflow == Overflow::Latest)
+            .collect();
+        // Keep one borrowed sample in reserve for the set being processed.
+        let capacity = ports.iter().map(|p| p.table.queue).max().unwrap_or(1) + 1;
+        let waiter = Waiter::try_new(
+            WaitOwner {
+                waitset: WaitSetBuilder::new()
+                    .create::<Ipc>()
+                    .map_err(|e| Error::transport("cannot create WaitSet", e))?,
+                listeners,
+            },
+            |owner| {
+                owner
+                    .listeners
+                    .iter()
+                    .map(|l| owner.waitset.attach_notification(l))
+                    .collect::<std::result::Result<Vec<_>, _>>()
+                    .map_err(|e| Error::transport("cannot attach listener to WaitSet", e))
+            },
+        )?;
+        Ok(Inputs {
+            aligner: Aligner::new(
+                latest,
+                capacity,
+                Duration::from_millis(align.timeout_ms),
+                align.policy,
+            ),
+            ports,
+            waiter,
+            wake: spec.wake,
+            shared: self.shared.clone(),
+            sink: spec.outputs.is_empty(),
+        })
+    }
+
+    /// End-of-stream on every output and a last statistics record.
+    fn finish(&self) {
+        for o in self.outputs.borrow().iter() {
+            let output = Output { inner: o.clone() };
+            if let Err(e) = output.finish() {
+                tracing::warn!("cannot send end-of-stream on {:?}: {e}", o.name);
+            }
+        }
+        self.shared.stats.borrow_mut().finished = 1;
+        self.shared.publish();
+    }
+}
+
+fn parse_env<T: std::str::FromStr>(name: &str) -> Result<Option<T>> {
+    match std::env::var(name) {
+        Ok(v) => v
+            .parse()
+            .map(Some)
+            .map_err(|_| Error::Usage(format!("{name}={v:?} is not a valid number"))),
+        Err(_) => Ok(None),
+    }
+}
+
+pub struct Pacer {
+    period: Duration,
+    next: Instant,
+    frame: u64,
+}
+
+struct OutputInner {
+    name: String,
+    spec: OutputSpec,
+    port: ProducerPort,
+    epoch: u32,
+    index: usize,
+    seq: RefCell<u64>,
+    connected: RefCell<bool>,
+    finished: RefCell<bool>,
+    shared: Rc<Shared>,
+}
+
+/// A node output: publishes tensors written in place in shared memory.
+#[derive(Clone)]
+pub struct Output {
+    inner: Rc<OutputInner>,
+}
+
+impl Output {
+    pub fn name(&self) -> &str {
+        &self.inner.name
+    }
+
+    pub fn spec(&self) -> &OutputSpec {
+        &self.inner.spec
+    }
+
+    /// Loan a shared-memory sample, let `fill` write the payload in place, and send it.
+    /// The buffer holds stale bytes from earlier frames: `fill` must write all of it.
+    pub fn publish(
+        &self,
+        meta: FrameMeta,
+        shape: &[u64],
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<()> {
+        let o = &*self.inner;
+        let bytes = check_shape(&o.name, &o.spec, shape)?;
+        if *o.finished.borrow() {
+            return Err(Error::Port(format!(
+                "output {:?} already sent end-of-stream",
+                o.name
+            )));
+        }
+        self.wait_for_consumers()?;
+        let mut header = TensorHeader::new(o.spec.dtype, shape)
+            .ok_or_else(|| Error::Port(format!("output {:?}: rank above the maximum", o.name)))?;
+        header.frame_id = meta.frame_id;
+        header.acq_time_ns = meta.acq_time_ns;
+        header.flags = meta.flags;
+        self.send(header, bytes, fill)?;
+        o.shared.out_counts.borrow_mut()[o.index] += 1;
+        let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
+        o.shared.record_frame(latency);
+        o.shared.maybe_publish();
+        Ok(())
+    }
+
+    /// [`publish`](Self::publish) with the payload viewed as elements of `T`.
+    pub fn publish_typed<T: Element>(
+        &self,
+        meta: FrameMeta,
+        shape: &[u64],
+        fill: impl FnOnce(&mut [T]),
+    ) -> Result<()> {
+        self.check_dtype(T::DTYPE)?;
+        self.publish(meta, shape, |buf| fill(bytemuck::cast_slice_mut(buf)))
+    }
+
+    /// Publish a copy of `data`.
+    pub fn publish_slice<T: Element>(
+        &self,
+        meta: FrameMeta,
+        shape: &[u64],
+        data: &[T],
+    ) -> Result<()> {
+        self.check_dtype(T::DTYPE)?;
+        let src: &[u8] = bytemuck::cast_slice(data);
+        let expected = check_shape(&self.inner.name, &self.inner.spec, shape)?;
+        if src.len() != expected {
+            return Err(Error::Port(format!(
+                "output {:?}: {} bytes given for shape {shape:?} ({expected} bytes)",
+                self.inner.name,
+                src.len()
+            )));
+        }
+        self.publish(meta, shape, |buf| buf.copy_from_slice(src))
+    }
+
+    /// Send end-of-stream: consumers finish once all their inputs have ended.
+    pub fn finish(&self) -> Result<()> {
+        let o = &*self.inner;
+        if o.finished.replace(true) {
+            return Ok(());
+        }
+        let mut header = TensorHeader::new(o.spec.dtype, &[0]).expect("rank 1");
+        header.flags = flags::END_OF_STREAM;
+        self.send(header, 0, |_| {})
+    }
+
+    fn check_dtype(&self, d: DType) -> Result<()> {
+        if d != self.inner.spec.dtype {
+            return Err(Error::Port(format!(
+                "output {:?} is declared {} but the node wrote {d}",
+                self.inner.name, self.inner.spec.dtype
+            )));
+        }
+        Ok(())
+    }
+
+    fn send(
+        &self,
+        mut header: TensorHeader,
+        bytes: usize,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<()> {
+        let o = &*self.inner;
+        let publisher = &o.port.publisher;
+        let sample = publisher.loan_slice_uninit(bytes.max(1)).map_err(|e| {
+            Error::transport(format!("output {:?}: cannot loan {bytes} bytes", o.name), e)
+        })?;
+        // SAFETY: u8 has no invalid bit patterns and the segment is mapped memory; the
+        // contract of `fill` is to overwrite the payload before it is sent.
+        let mut sample = unsafe { sample.assume_init() };
+        fill(&mut sample.payload_mut()[..bytes]);
+        {
+            let mut seq = o.seq.borrow_mut();
+            header.seq = *seq;
+            *seq += 1;
+        }
+        header.epoch = o.epoch;
+        header.pub_time_ns = now_ns();
+        *sample.user_header_mut() = header;
+        sample
+            .send()
+            .map_err(|e| Error::transport(format!("output {:?}: send failed", o.name), e))?;
+        o.port
+            .notifier
+            .notify()
+            .map_err(|e| Error::transport(format!("output {:?}: notify failed", o.name), e))?;
+        Ok(())
+    }
+
+    /// Lossless edges must not lose the first frames to a consumer that is still starting.
+    fn wait_for_consumers(&self) -> Result<()> {
+        let o = &*self.inner;
+        if *o.connected.borrow() {
+            return Ok(());
+        }
+        let want = o.port.config.lossless_consumers;
+        let deadline = Instant::now() + CONNECT_TIMEOUT;
+        while o.port.subscriber_count() < want {
+            if stop_requested() {
+                return Err(Error::Port("stopped while waiting for consumers".into()));
+            }
+            if Instant::now() > deadline {
+                tracing::warn!(
+                    "output {:?}: {} of {want} lossless consumers connected after {CONNECT_TIMEOUT:?}; sending anyway",
+                    o.name,
+                    o.port.subscriber_count()
+                );
+                break;
+            }
+            o.shared.maybe_publish();
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        *o.connected.borrow_mut() = true;
+        Ok(())
+    }
+}
+
+/// Payload bytes of `shape` if it matches the declared output, else an error naming both.
+fn check_shape(name: &str, spec: &OutputSpec, shape: &[u64]) -> Result<usize> {
+    let fits = shape.len() == spec.shape.len()
+        && spec.shape.iter().zip(shape).all(|(d, s)| match d {
+            Dim::Fixed(v) => v == s,
+            Dim::Symbol(_) => true,
+        });
+    let bytes = shape.iter().try_fold(spec.dtype.size(), |n, &d| {
+        n.checked_mul(usize::try_from(d).ok()?)
+    });
+    match (fits, bytes) {
+        (true, Some(b)) if spec.max_bytes.is_none_or(|m| b <= m) => Ok(b),
+        _ => Err(Error::Port(format!(
+            "output {name:?}: shape {shape:?} does not fit the declared {}{} (max_bytes {:?})",
+            spec.dtype,
+            crate::graph::spec::shape_to_string(&spec.shape),
+            spec.max_bytes
+        ))),
+    }
+}
+
+struct InputPort {
+    name: String,
+    table: InputTable,
+    upstream: OutputSpec,
+    subscriber: transport::TensorSubscriber,
+    /// (epoch, seq) of the last sample, to count samples lost in the ring.
+    last: Option<(u32, u64)>,
+    rejected_logged: bool,
+}
+
+struct WaitOwner {
+    waitset: WaitSet<Ipc>,
+    listeners: Vec<Listener<Ipc>>,
+}
+
+type Guards<'a> = Vec<WaitSetGuard<'a, 'a, Ipc>>;
+
+self_cell::self_cell!(
+    struct Waiter {
+        owner: WaitOwner,
+        #[not_covariant]
+        dependent: Guards,
+    }
+);
+
+/// A node's inputs. [`recv`](Inputs::recv) returns the next aligned set.
+pub struct Inputs {
+    ports: Vec<InputPort>,
+    aligner: Aligner<Received>,
+    waiter: Waiter,
+    wake: WakeMode,
+    shared: Rc<Shared>,
+    sink: bool,
+}
+
+impl Inputs {
+    /// The next input set, or `None` when every input has ended or the node is stopping.
+    pub fn recv(&mut self) -> Result<Option<InputSet>> {
+        loop {
+            if stop_requested() {
+                return Ok(None);
+            }
+            self.drain()?;
+            let (set, drops) = self.aligner.next(Instant::now());
+            self.shared.add_drops(drops);
+            if let Some(set) = set {
+                return Ok(Some(self.deliver(set)));
+            }
+            if self.aligner.finished() {
+                return Ok(None);
+            }
+            self.shared.maybe_publish();
+            self.wait()?;
+        }
+    }
+
+    fn deliver(&mut self, set: Aligned<Received>) -> InputSet {
+        let mut meta = FrameMeta {
+            frame_id: set.frame_id,
+            acq_time_ns: u64::MAX,
+            flags: if set.partial {
+                flags::PARTIAL_INPUTS
+            } else {
+                0
+            },
+        };
+        for r in set.items.iter().flatten() {
+            let h = r.header();
+            meta.acq_time_ns = meta.acq_time_ns.min(h.acq_time_ns);
+            meta.flags |= h.flags & !flags::END_OF_STREAM;
+        }
+        if meta.acq_time_ns == u64::MAX {
+            meta.acq_time_ns = 0;
+        }
+        self.shared.stats.borrow_mut().frames_in += 1;
+        if self.sink {
+            // A sink's latency is acquisition to receipt.
+            let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
+            self.shared.record_frame(latency);
+        }
+        InputSet {
+            names: self.ports.iter().map(|p| p.name.clone()).collect(),
+            items: set.items,
+            meta,
+        }
+    }
+
+    /// Move what the subscribers hold into the aligner, checking every header.
+    fn drain(&mut self) -> Result<()> {
+        let now = Instant::now();
+        for (i, port) in self.ports.iter_mut().enumerate() {
+            let lossless = port.table.overflow == Overflow::Block;
+            // A lossless input leaves samples in iceoryx2's queue (back-pressure) when full.
+            while !lossless || self.aligner.has_room(i) {
+                let sample = match port.subscriber.receive() {
+                    Ok(Some(s)) => s,
+                    Ok(None) => break,
+                    Err(e) => {
+                        return Err(Error::transport(
+                            format!("input {:?}: receive failed", port.name),
+                            e,
+                        ));
+                    }
+                };
+                let h = *sample.user_header();
+                if let Some((epoch, seq)) = port.last
+                    && epoch == h.epoch
+                    && h.seq > seq + 1
+                {
+                    self.shared.stats.borrow_mut().dropped_overflow += h.seq - seq - 1;
+                }
+                port.last = Some((h.epoch, h.seq));
+                if h.is_end_of_stream() {
+                    self.aligner.end(i);
+                    continue;
+                }
+                match validate(&port.upstream, &sample) {
+                    Ok(bytes) => {
+                        let drops =
+                            self.aligner
+                                .push(i, h.frame_id, Received { sample, bytes }, now);
+                        self.shared.add_drops(drops);
+                    }
+                    Err(why) => {
+                        self.shared.stats.borrow_mut().dropped_unmatched += 1;
+                        if !port.rejected_logged {
+                            port.rejected_logged = true;
+                            tracing::error!(
+                                "input {:?}: malformed tensor rejected (counted as dropped): {why}",
+                                port.name
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn wait(&mut self) -> Result<()> {
+        let timeout = self
+            .aligner
+            .next_deadline()
+            .map(|d| d.saturating_duration_since(Instant::now()))
+            .unwrap_or(STATS_INTERVAL)
+            .min(STATS_INTERVAL);
+        if self.wake == WakeMode::Spin {
+            let until = Instant::now() + timeout;
+            while Instant::now() < until {
+                if self
+                    .ports
+                    .iter()
+                    .any(|p| p.subscriber.has_samples().unwrap_or(true))
+                {
+                    return Ok(());
+                }
+                std::hint::spin_loop();
+            }
+            return Ok(());
+        }
+        let result = self.waiter.with_dependent(|owner, _guards| {
+            let r = owner
+                .waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
+            for l in &owner.listeners {
+                let _ = l.try_wait(|_| {});
+            }
+            r
+        });
+        match result {
+            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => latch_stop(),
+            Ok(_) => {}
+            Err(e) => return Err(Error::transport("WaitSet wait failed", e)),
+        }
+        Ok(())
+    }
+}
+
+/// Payload size if the sample's header is well formed and matches the upstream declaration.
+fn validate(
+    upstream: &OutputSpec,
+    sample: &Sample<Ipc, [u8], TensorHeader>,
+) -> std::result::Result<usize, String> {
+    let h = sample.user_header();
+    if h.version != crate::tensor::HEADER_VERSION {
+        return Err(format!(
+            "header version {} (expected {})",
+            h.version,
+            crate::tensor::HEADER_VERSION
+        ));
+    }
+    if h.dtype() != Some(upstream.dtype) {
+        return Err(format!(
+            "dtype code {} (declared {})",
+            h.dtype, upstream.dtype
+        ));
+    }
+    check_shape("upstream", upstream, h.shape()).map_err(|e| e.to_string())?;
+    let bytes = h.payload_bytes().ok_or("payload size overflows")?;
+    if sample.payload().len() < bytes {
+        return Err(format!(
+            "payload {} bytes, header says {bytes}",
+            sample.payload().len()
+        ));
+    }
+    Ok(bytes)
+}
+
+/// One received tensor, read in place in shared memory.
+pub struct Received {
+    sample: Sample<Ipc, [u8], TensorHeader>,
+    bytes: usize,
+}
+
+impl std::fmt::Debug for Received {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Received")
+            .field("header", self.header())
+            .finish()
+    }
+}
+
+impl Received {
+    pub fn header(&self) -> &TensorHeader {
+        self.sample.user_header()
+    }
+
+    pub fn frame_id(&self) -> u64 {
+        self.header().frame_id
+    }
+
+    pub fn shape(&self) -> &[u64] {
+        self.header().shape()
+    }
+
+    pub fn dtype(&self) -> DType {
+        self.header().dtype().expect("validated on receipt")
+    }
+
+    pub fn bytes(&self) -> &[u8] {
+        &self.sample.payload()[..self.bytes]
+    }
+
+    /// The payload as elements of `T`, without copying.
+    pub fn as_slice<T: Element>(&self) -> Result<&[T]> {
+        if T::DTYPE != self.dtype() {
+            return Err(Error::Port(format!(
+                "tensor is {}, not {}",
+                self.dtype(),
+                T::DTYPE
+            )));
+        }
+        bytemuck::try_cast_slice(self.bytes())
+            .map_err(|e| Error::Port(format!("cannot view payload: {e}")))
+    }
+}
+
+/// Inputs of one frame, aligned by frame id.
+pub struct InputSet {
+    names: Vec<String>,
+    items: Vec<Option<Received>>,
+    meta: FrameMeta,
+}
+
+impl InputSet {
+    /// Frame id, earliest acquisition time and merged flags of the set: pass it to
+    /// `publish` so results carry their source frame.
+    pub fn meta(&self) -> FrameMeta {
+        self.meta
+    }
+
+    pub fn frame_id(&self) -> u64 {
+        self.meta.frame_id
+    }
+
+    pub fn try_get(&self, name: &str) -> Option<&Received> {
+        let i = self.names.iter().position(|n| n == name)?;
+        self.items[i].as_ref()
+    }
+
+    pub fn get(&self, name: &str) -> Result<&Received> {
+        self.try_get(name).ok_or_else(|| {
+            if self.names.iter().any(|n| n == name) {
+                Error::Port(format!(
+                    "input {name:?} missing from partial set {}",
+                    self.meta.frame_id
+                ))
+            } else {
+                Error::Port(format!(
+                    "no input {name:?} (inputs: {})",
+                    self.names.join(", ")
+                ))
+            }
+        })
+    }
+
+    /// `(name, tensor)` for every input present in the set.
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &Received)> {
+        self.names
+            .iter()
+            .zip(&self.items)
+            .filter_map(|(n, r)| r.as_ref().map(|r| (n.as_str(), r)))
+    }
+}

@@ -1,0 +1,533 @@
+//! The supervisor behind `gradeflow run`: starts every node as its own process, forwards
+//! their logs, reads their statistics, restarts them per policy after cleaning the dead
+//! process's iceoryx2 resources, and stops the graph gracefully.
+
+pub mod process;
+pub mod summary;
+
+use crate::error::{Error, Result};
+use crate::graph::{Graph, RestartPolicy, check, split_port};
+use crate::node::{self, stop_requested};
+use crate::stats::NodeStats;
+use crate::transport::{self, Ipc};
+use iceoryx2::node::NodeView;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use process::{ExitStatus, Reaped};
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+pub use summary::{NodeSummary, Summary};
+
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Sources stop after emitting this many frames; the graph then drains and ends.
+    pub max_frames: Option<u64>,
+    /// Stop the graph after this long.
+    pub duration: Option<Duration>,
+    /// Print one status line per node this often (`None`: quiet).
+    pub status_interval: Option<Duration>,
+    /// How long nodes get to exit after SIGTERM before they are killed.
+    pub grace: Duration,
+    /// After all sources finished, how long the rest may take to drain.
+    pub drain_timeout: Duration,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            max_frames: None,
+            duration: None,
+            status_interval: Some(Duration::from_secs(2)),
+            grace: Duration::from_millis(1500),
+            drain_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// Why the graph stopped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    /// Every node finished by itself (end of stream).
+    Completed,
+    /// Stopped by SIGINT/SIGTERM or `--duration`.
+    Stopped(String),
+    /// A node failed and its restart policy did not allow (another) restart.
+    Failed { node: String, reason: String },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum State {
+    Running {
+        pid: u32,
+    },
+    /// Waiting for its restart backoff to pass.
+    Restarting {
+        at: Instant,
+    },
+    Finished,
+    Failed,
+    Stopped,
+}
+
+struct Proc {
+    id: String,
+    exe: PathBuf,
+    policy: crate::graph::RestartSpec,
+    is_source: bool,
+    state: State,
+    epoch: u32,
+    restarts: u32,
+    consecutive_failures: u32,
+    started: Instant,
+    stats_sub: Subscriber<Ipc, NodeStats, ()>,
+    /// Latest statistics of the current incarnation.
+    stats: NodeStats,
+    /// Counters carried over from earlier incarnations.
+    carried: summary::Carried,
+    last_status: (Instant, u64),
+    hz: f64,
+}
+
+/// Run `graph` until it completes, fails, is stopped by a signal or reaches a limit.
+pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
+    stop_requested(); // install the signal handler first
+    transport::quiet_iceoryx2();
+    ensure_not_running(graph.name())?;
+    let cleaned = transport::cleanup_dead_nodes();
+    if cleaned > 0 {
+        tracing::info!("removed stale shared memory of {cleaned} dead iceoryx2 node(s)");
+    }
+    let graph_path = std::fs::canonicalize(&graph.path)?;
+    let iox = transport::create_iox_node(&supervisor_node_name(graph.name()))?;
+    let mut procs = Vec::new();
+    for n in start_order(graph) {
+        let id = n.id.get_ref().clone();
+        let exe = check::resolve_exec(graph, n.exec.get_ref()).map_err(Error::Usage)?;
+        let stats_sub = transport::open_stats_service(&iox, graph.name(), &id)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| Error::transport("cannot subscribe to node statistics", e))?;
+        procs.push(Proc {
+            id,
+            exe,
+            policy: n.restart(),
+            is_source: n.is_source(),
+            state: State::Stopped,
+            epoch: 0,
+            restarts: 0,
+            consecutive_failures: 0,
+            started: Instant::now(),
+            stats_sub,
+            stats: NodeStats::default(),
+            carried: summary::Carried::default(),
+            last_status: (Instant::now(), 0),
+            hz: 0.0,
+        });
+    }
+    let started = Instant::now();
+    let mut sup = Supervisor {
+        graph,
+        graph_path,
+        opts,
+        procs,
+        iox,
+        started,
+    };
+    for i in 0..sup.procs.len() {
+        sup.spawn(i)?;
+    }
+    let outcome = sup.supervise();
+    sup.shutdown();
+    let summary = sup.summary(&outcome);
+    Ok((outcome, summary))
+}
+
+struct Supervisor<'a> {
+    graph: &'a Graph,
+    graph_path: PathBuf,
+    opts: &'a RunOptions,
+    procs: Vec<Proc>,
+    iox: iceoryx2::node::Node<Ipc>,
+    started: Instant,
+}
+
+const TICK: Duration = Duration::from_millis(20);
+const DEAD_NODE_SCAN: Duration = Duration::from_millis(500);
+
+impl Supervisor<'_> {
+    fn spawn(&mut self, i: usize) -> Result<()> {
+        let spec = self.graph.node(&self.procs[i].id).expect("node exists");
+        let p = &mut self.procs[i];
+        let mut cmd = Command::new(&p.exe);
+        cmd.args(&spec.args)
+            .env(node::env::GRAPH, &self.graph_path)
+            .env(node::env::NODE, &p.id)
+            .env(node::env::EPOCH, p.epoch.to_string())
+            .env(node::env::SUPERVISED, "1");
+        for (k, v) in &spec.env {
+            cmd.env(k, v.get_ref());
+        }
+        if p.is_source
+            && let Some(n) = self.opts.max_frames
+        {
+            cmd.env(node::env::MAX_FRAMES, n.to_string());
+        }
+        let mut child = process::spawn(cmd).map_err(|e| {
+            Error::Usage(format!(
+                "cannot start node {:?} ({}): {e}",
+                p.id,
+                p.exe.display()
+            ))
+        })?;
+        let pid = child.id();
+        for stream in [
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            child
+                .stderr
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            let id = p.id.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(stream).lines().map_while(|l| l.ok()) {
+                    eprintln!("{id:>12} | {line}");
+                }
+            });
+        }
+        // The child is reaped with wait4 (for its resource accounting), not through `child`.
+        drop(child);
+        p.state = State::Running { pid };
+        p.started = Instant::now();
+        tracing::debug!("started {} (pid {pid}, epoch {})", p.id, p.epoch);
+        Ok(())
+    }
+
+    fn supervise(&mut self) -> Outcome {
+        let deadline = self.opts.duration.map(|d| self.started + d);
+        let mut last_scan = Instant::now();
+        let mut last_print = Instant::now();
+        let mut sources_done_at: Option<Instant> = None;
+        loop {
+            if self.iox.wait(TICK).is_err() || stop_requested() {
+                return Outcome::Stopped("interrupted by signal".into());
+            }
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                return Outcome::Stopped("duration reached".into());
+            }
+            self.read_stats();
+            if let Some(failure) = self.reap_and_restart() {
+                return failure;
+            }
+            if last_scan.elapsed() >= DEAD_NODE_SCAN {
+                last_scan = Instant::now();
+                // Also catches nodes that died outside our process tree (started by hand).
+                let n = transport::cleanup_dead_nodes();
+                if n > 0 {
+                    tracing::warn!("cleaned up {n} dead iceoryx2 node(s)");
+                }
+            }
+            if let Some(interval) = self.opts.status_interval
+                && last_print.elapsed() >= interval
+            {
+                last_print = Instant::now();
+                self.print_status();
+            }
+            let live = |s: State| matches!(s, State::Running { .. } | State::Restarting { .. });
+            if !self.procs.iter().any(|p| live(p.state)) {
+                return Outcome::Completed;
+            }
+            let sources_done = self
+                .procs
+                .iter()
+                .filter(|p| p.is_source)
+                .all(|p| !live(p.state));
+            if sources_done {
+                let at = *sources_done_at.get_or_insert_with(Instant::now);
+                if at.elapsed() >= self.opts.drain_timeout {
+                    tracing::warn!(
+                        "sources finished {:?} ago but some nodes have not drained; stopping them",
+                        self.opts.drain_timeout
+                    );
+                    return Outcome::Completed;
+                }
+            }
+        }
+    }
+
+    fn read_stats(&mut self) {
+        for p in &mut self.procs {
+            while let Ok(Some(s)) = p.stats_sub.receive() {
+                let s = *s.payload();
+                if s.epoch != p.stats.epoch && p.stats.pid != 0 {
+                    p.carried.absorb(&p.stats);
+                }
+                p.stats = s;
+            }
+        }
+    }
+
+    /// Reap exited children and apply their restart policies; `Some` for a fatal failure.
+    fn reap_and_restart(&mut self) -> Option<Outcome> {
+        let now = Instant::now();
+        for i in 0..self.procs.len() {
+            match self.procs[i].state {
+                State::Running { pid } => {
+                    let Some(reaped) = process::try_reap(pid) else {
+                        continue;
+                    };
+                    self.read_stats();
+                    if let Some(fatal) = self.exited(i, reaped) {
+                        return Some(fatal);
+                    }
+                }
+                State::Restarting { at } if now >= at => {
+                    // The dead incarnation's ports must be gone before the new one opens them.
+                    transport::cleanup_dead_nodes();
+                    let p = &mut self.procs[i];
+                    p.epoch += 1;
+                    p.restarts += 1;
+                    tracing::warn!(
+                        "restarting {} (restart {} of {})",
+                        p.id,
+                        p.restarts,
+                        p.policy.max_restarts
+                    );
+                    if let Err(e) = self.spawn(i) {
+                        return Some(Outcome::Failed {
+                            node: self.procs[i].id.clone(),
+                            reason: e.to_string(),
+                        });
+                    }
+                }
+                _ => {}
+            }
+        }
+        None
+    }
+
+    fn exited(&mut self, i: usize, reaped: Reaped) -> Option<Outcome> {
+        let draining = self.opts.max_frames.is_some();
+        let p = &mut self.procs[i];
+        p.carried.add_process(&reaped);
+        let ok = reaped.status.success();
+        let wants_restart = match p.policy.policy {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure => !ok,
+            // A node that finished its stream is not restarted, even under `always`.
+            RestartPolicy::Always => !(ok && (draining || p.stats.finished == 1)),
+        };
+        if !wants_restart {
+            if ok {
+                tracing::info!("{} finished", p.id);
+                p.state = State::Finished;
+                return None;
+            }
+            p.state = State::Failed;
+            return Some(Outcome::Failed {
+                node: p.id.clone(),
+                reason: format!("{} (restart policy {:?})", reaped.status, p.policy.policy),
+            });
+        }
+        if p.restarts >= p.policy.max_restarts {
+            p.state = State::Failed;
+            return Some(Outcome::Failed {
+                node: p.id.clone(),
+                reason: format!(
+                    "{} after {} restarts (max_restarts reached)",
+                    reaped.status, p.restarts
+                ),
+            });
+        }
+        // A node that ran for a while before failing starts its backoff afresh.
+        if p.started.elapsed() > Duration::from_secs(30) {
+            p.consecutive_failures = 0;
+        }
+        let backoff = p
+            .policy
+            .backoff_ms
+            .saturating_mul(1u64 << p.consecutive_failures.min(16))
+            .min(p.policy.max_backoff_ms);
+        p.consecutive_failures += 1;
+        tracing::warn!(
+            "{} died ({}); restarting in {backoff} ms",
+            p.id,
+            reaped.status
+        );
+        p.state = State::Restarting {
+            at: Instant::now() + Duration::from_millis(backoff),
+        };
+        None
+    }
+
+    /// SIGTERM every live node, SIGKILL what is left after the grace period.
+    fn shutdown(&mut self) {
+        for p in &mut self.procs {
+            match p.state {
+                State::Running { pid } => process::signal(pid, libc::SIGTERM),
+                State::Restarting { .. } => p.state = State::Stopped,
+                _ => {}
+            }
+        }
+        let deadline = Instant::now() + self.opts.grace;
+        loop {
+            let mut running = false;
+            for p in &mut self.procs {
+                if let State::Running { pid } = p.state {
+                    if let Some(r) = process::try_reap(pid) {
+                        p.carried.add_process(&r);
+                        p.state = if r.status == ExitStatus::Code(0) {
+                            State::Finished
+                        } else {
+                            State::Stopped
+                        };
+                    } else {
+                        running = true;
+                    }
+                }
+            }
+            if !running {
+                break;
+            }
+            if Instant::now() >= deadline {
+                for p in &mut self.procs {
+                    if let State::Running { pid } = p.state {
+                        tracing::warn!(
+                            "{} did not stop within {:?}; killing it",
+                            p.id,
+                            self.opts.grace
+                        );
+                        process::signal(pid, libc::SIGKILL);
+                        if let Some(r) = process::reap_blocking(pid) {
+                            p.carried.add_process(&r);
+                        }
+                        p.state = State::Stopped;
+                    }
+                }
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.read_stats();
+        transport::cleanup_dead_nodes();
+    }
+
+    fn print_status(&mut self) {
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let mut out = format!("── {} t={elapsed:.1}s", self.graph.name());
+        for p in &mut self.procs {
+            let frames = p.carried.frames + p.stats.frames();
+            let (t0, f0) = p.last_status;
+            let dt = t0.elapsed().as_secs_f64();
+            if dt > 0.0 {
+                p.hz = frames.saturating_sub(f0) as f64 / dt;
+            }
+            p.last_status = (Instant::now(), frames);
+            let cpu_ms = p.carried.cpu.as_secs_f64() * 1e3
+                + match p.state {
+                    State::Running { pid } => {
+                        process::live_cpu(pid).map_or(0.0, |c| c.as_secs_f64() * 1e3)
+                    }
+                    _ => 0.0,
+                };
+            let per_frame = if frames > 0 {
+                cpu_ms / frames as f64
+            } else {
+                0.0
+            };
+            let state = match p.state {
+                State::Running { .. } => "running",
+                State::Restarting { .. } => "restarting",
+                State::Finished => "finished",
+                State::Failed => "FAILED",
+                State::Stopped => "stopped",
+            };
+            out.push_str(&format!(
+                "\n  {:<14} {:>8.1} Hz  lat p50 {:>7.2} p99 {:>7.2} ms  drop {:>6}  restarts {}  cpu {:>6.2} ms/frame  {state}",
+                p.id,
+                p.hz,
+                p.stats.latency_p50_ns as f64 / 1e6,
+                p.stats.latency_p99_ns as f64 / 1e6,
+                p.carried.dropped + p.stats.dropped(),
+                p.restarts,
+                per_frame,
+            ));
+        }
+        eprintln!("{out}");
+    }
+
+    fn summary(&self, outcome: &Outcome) -> Summary {
+        let mut s = Summary::new(self.graph.name(), outcome, self.started.elapsed());
+        for p in &self.procs {
+            s.nodes.insert(
+                p.id.clone(),
+                NodeSummary::new(&p.carried, &p.stats, p.restarts),
+            );
+        }
+        s
+    }
+}
+
+fn supervisor_node_name(graph: &str) -> String {
+    format!("gradeflow/{graph}/@supervisor")
+}
+
+/// Refuse to start a second instance of a graph on this host: their services would mix.
+fn ensure_not_running(graph: &str) -> Result<()> {
+    let name = supervisor_node_name(graph);
+    let mut running = false;
+    let _ = iceoryx2::node::Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Alive(view) = &state
+            && view
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name)
+        {
+            running = true;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    if running {
+        return Err(Error::Usage(format!(
+            "graph {graph:?} is already running on this host (stop its supervisor first)"
+        )));
+    }
+    Ok(())
+}
+
+/// Consumers before producers, so lossless edges are connected before frames flow.
+fn start_order(graph: &Graph) -> Vec<&crate::graph::NodeSpec> {
+    let mut depth: std::collections::HashMap<&str, usize> = graph
+        .nodes()
+        .map(|n| (n.id.get_ref().as_str(), 0))
+        .collect();
+    // The graph is acyclic (checked at load), so this settles within |nodes| rounds.
+    for _ in 0..graph.spec.node.len() {
+        for n in graph.nodes() {
+            for input in n.inputs.values() {
+                if let Some((src, _)) = input
+                    .get_ref()
+                    .0
+                    .from
+                    .as_ref()
+                    .and_then(|f| split_port(f.get_ref()))
+                {
+                    let d = depth[src] + 1;
+                    let e = depth.get_mut(n.id.get_ref().as_str()).expect("known node");
+                    *e = (*e).max(d);
+                }
+            }
+        }
+    }
+    let mut nodes: Vec<_> = graph.nodes().collect();
+    nodes.sort_by_key(|n| std::cmp::Reverse(depth[n.id.get_ref().as_str()]));
+    nodes
+}

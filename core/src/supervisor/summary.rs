@@ -1,0 +1,118 @@
+//! The run summary (`gradeflow run --summary FILE`): per node, what it did and what it cost.
+
+use super::Outcome;
+use super::process::Reaped;
+use crate::stats::NodeStats;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// Totals of a node's finished incarnations (restarts start their counters from zero).
+#[derive(Debug, Default, Clone)]
+pub struct Carried {
+    pub frames: u64,
+    pub dropped: u64,
+    /// CPU time of reaped processes, as the kernel accounted it.
+    pub cpu: Duration,
+    pub peak_rss_kb: u64,
+    pub first_frame_ns: u64,
+    pub last_frame_ns: u64,
+}
+
+impl Carried {
+    /// Fold the final statistics of an incarnation that has been replaced.
+    pub fn absorb(&mut self, s: &NodeStats) {
+        self.frames += s.frames();
+        self.dropped += s.dropped();
+        self.span(s);
+    }
+
+    fn span(&mut self, s: &NodeStats) {
+        if s.first_frame_ns > 0
+            && (self.first_frame_ns == 0 || s.first_frame_ns < self.first_frame_ns)
+        {
+            self.first_frame_ns = s.first_frame_ns;
+        }
+        self.last_frame_ns = self.last_frame_ns.max(s.last_frame_ns);
+    }
+
+    pub fn add_process(&mut self, r: &Reaped) {
+        self.cpu += r.cpu;
+        self.peak_rss_kb = self.peak_rss_kb.max(r.max_rss_kb);
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct NodeSummary {
+    pub frames: u64,
+    pub hz: f64,
+    /// Acquisition-to-publish latency of the node's outputs (sinks: to receipt), last incarnation.
+    pub latency_p50_ms: f64,
+    pub latency_p99_ms: f64,
+    pub cpu_ms_per_frame: f64,
+    pub peak_rss_mb: f64,
+    pub dropped: u64,
+    pub restarts: u32,
+    pub dropped_overflow: u64,
+    pub dropped_stale: u64,
+    pub dropped_unmatched: u64,
+    pub dropped_backpressure: u64,
+    pub cpu_ms: f64,
+}
+
+impl NodeSummary {
+    pub fn new(carried: &Carried, last: &NodeStats, restarts: u32) -> NodeSummary {
+        let mut span = carried.clone();
+        span.span(last);
+        let frames = carried.frames + last.frames();
+        let secs = span.last_frame_ns.saturating_sub(span.first_frame_ns) as f64 / 1e9;
+        let hz = if frames > 1 && secs > 0.0 {
+            (frames - 1) as f64 / secs
+        } else {
+            0.0
+        };
+        let cpu_ms = carried.cpu.as_secs_f64() * 1e3;
+        NodeSummary {
+            frames,
+            hz,
+            latency_p50_ms: last.latency_p50_ns as f64 / 1e6,
+            latency_p99_ms: last.latency_p99_ns as f64 / 1e6,
+            cpu_ms_per_frame: if frames > 0 {
+                cpu_ms / frames as f64
+            } else {
+                0.0
+            },
+            peak_rss_mb: carried.peak_rss_kb as f64 / 1024.0,
+            dropped: carried.dropped + last.dropped(),
+            restarts,
+            dropped_overflow: last.dropped_overflow,
+            dropped_stale: last.dropped_stale,
+            dropped_unmatched: last.dropped_unmatched,
+            dropped_backpressure: last.dropped_backpressure,
+            cpu_ms,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub graph: String,
+    pub outcome: String,
+    pub duration_s: f64,
+    pub nodes: BTreeMap<String, NodeSummary>,
+}
+
+impl Summary {
+    pub fn new(graph: &str, outcome: &Outcome, duration: Duration) -> Summary {
+        Summary {
+            graph: graph.into(),
+            outcome: match outcome {
+                Outcome::Completed => "completed".into(),
+                Outcome::Stopped(why) => format!("stopped: {why}"),
+                Outcome::Failed { node, reason } => format!("failed: node {node:?}: {reason}"),
+            },
+            duration_s: duration.as_secs_f64(),
+            nodes: BTreeMap::new(),
+        }
+    }
+}

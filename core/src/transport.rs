@@ -1,0 +1,284 @@
+//! The iceoryx2 data plane: one publish-subscribe service per node output, paired with an
+//! event service so consumers can sleep on a WaitSet. Producer and consumers derive every
+//! service setting from the same graph file, because iceoryx2 refuses to open a service
+//! whose settings differ from its creator's.
+
+use crate::error::{Error, Result};
+use crate::graph::{Graph, Overflow};
+use crate::tensor::{PAYLOAD_ALIGN, TensorHeader};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+pub type Ipc = ipc::Service;
+pub type TensorPublisher = Publisher<Ipc, [u8], TensorHeader>;
+pub type TensorSubscriber = Subscriber<Ipc, [u8], TensorHeader>;
+
+/// Subscribers an output admits beyond its graph consumers: monitors, bridges, benchmarks.
+pub const SPARE_SUBSCRIBERS: usize = 2;
+/// A restarted producer may open its port before the dead one is cleaned up.
+const MAX_PUBLISHERS: usize = 2;
+/// Initial segment for outputs with a symbolic shape and no `max_bytes`; it grows by powers of two.
+const DYNAMIC_INITIAL_BYTES: usize = 4096;
+
+pub fn data_service_name(graph: &str, node: &str, output: &str) -> String {
+    format!("gradeflow/{graph}/{node}/{output}")
+}
+
+pub fn stats_service_name(graph: &str, node: &str) -> String {
+    format!("gradeflow/{graph}/@stats/{node}")
+}
+
+pub fn iox_node_name(graph: &str, node: &str) -> String {
+    format!("gradeflow/{graph}/{node}")
+}
+
+fn service_name(s: &str) -> Result<ServiceName> {
+    ServiceName::new(s).map_err(|e| Error::transport(format!("invalid service name {s:?}"), e))
+}
+
+pub fn create_iox_node(name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
+    let node_name = NodeName::new(name)
+        .map_err(|e| Error::transport(format!("invalid node name {name:?}"), e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .create::<Ipc>()
+        .map_err(|e| Error::transport("cannot create iceoryx2 node", e))
+}
+
+/// Settings of one output's services, derived from the graph.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EdgeConfig {
+    pub service: String,
+    pub max_subscribers: usize,
+    pub buffer: usize,
+    pub borrowed: usize,
+    /// Latest-only ring (true) or lossless back-pressure (false).
+    pub safe_overflow: bool,
+    pub max_nodes: usize,
+    /// Bytes per sample the segment is sized for.
+    pub max_bytes: usize,
+    /// Whether the segment may grow (symbolic shapes without `max_bytes`).
+    pub growable: bool,
+    /// Consumers the producer waits for before its first frame on a lossless edge.
+    pub lossless_consumers: usize,
+}
+
+impl EdgeConfig {
+    /// iceoryx2 applies overflow per service, so one lossless consumer makes the whole
+    /// output lossless; latest-only consumers of such an output drain eagerly instead.
+    pub fn for_output(graph: &Graph, node: &str, output: &str) -> Result<EdgeConfig> {
+        let spec = graph
+            .output(node, output)
+            .ok_or_else(|| Error::Port(format!("node {node:?} has no output {output:?}")))?;
+        let consumers = graph.consumers(node, output);
+        let lossless = consumers
+            .iter()
+            .filter(|c| c.spec.overflow == Overflow::Block)
+            .count();
+        let buffer = consumers
+            .iter()
+            .map(|c| c.spec.queue)
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let (max_bytes, growable) = match (spec.fixed_bytes(), spec.max_bytes) {
+            (Some(b), _) => (b, false),
+            (None, Some(m)) => (m, false),
+            (None, None) => (DYNAMIC_INITIAL_BYTES, true),
+        };
+        Ok(EdgeConfig {
+            service: data_service_name(graph.name(), node, output),
+            max_subscribers: consumers.len() + SPARE_SUBSCRIBERS,
+            buffer,
+            // Alignment holds samples while waiting for partner frames.
+            borrowed: buffer + 2,
+            safe_overflow: lossless == 0,
+            max_nodes: consumers.len() + SPARE_SUBSCRIBERS + MAX_PUBLISHERS + 2,
+            max_bytes: max_bytes.max(1),
+            growable,
+            lossless_consumers: lossless,
+        })
+    }
+
+    fn open_data(
+        &self,
+        node: &iceoryx2::node::Node<Ipc>,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], TensorHeader>,
+    > {
+        let align = Alignment::new(PAYLOAD_ALIGN).expect("power of two");
+        node.service_builder(&service_name(&self.service)?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<TensorHeader>()
+            .payload_alignment(align)
+            .enable_safe_overflow(self.safe_overflow)
+            .subscriber_max_buffer_size(self.buffer)
+            .subscriber_max_borrowed_samples(self.borrowed)
+            .history_size(0)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(self.max_subscribers)
+            .max_nodes(self.max_nodes)
+            .open_or_create()
+            .map_err(|e| Error::transport(format!("cannot open service {:?}", self.service), e))
+    }
+
+    fn open_event(
+        &self,
+        node: &iceoryx2::node::Node<Ipc>,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+        node.service_builder(&service_name(&self.service)?)
+            .event()
+            .max_listeners(self.max_subscribers)
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_nodes(self.max_nodes)
+            .open_or_create()
+            .map_err(|e| {
+                Error::transport(format!("cannot open event service {:?}", self.service), e)
+            })
+    }
+}
+
+/// Producer side of an output.
+pub struct ProducerPort {
+    pub config: EdgeConfig,
+    pub service:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], TensorHeader>,
+    pub publisher: TensorPublisher,
+    pub notifier: Notifier<Ipc>,
+}
+
+impl ProducerPort {
+    /// `on_backpressure` is called while a lossless consumer's queue is full; returning
+    /// `false` gives up delivering that sample to it.
+    pub fn open(
+        node: &iceoryx2::node::Node<Ipc>,
+        config: EdgeConfig,
+        on_backpressure: impl Fn() -> bool + Send + 'static,
+    ) -> Result<ProducerPort> {
+        use iceoryx2::port::BackpressureAction;
+        let service = config.open_data(node)?;
+        let event = config.open_event(node)?;
+        let strategy = if config.growable {
+            AllocationStrategy::PowerOfTwo
+        } else {
+            AllocationStrategy::Static
+        };
+        let publisher = service
+            .publisher_builder()
+            .initial_max_slice_len(config.max_bytes)
+            .allocation_strategy(strategy)
+            .max_loaned_samples(2)
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |_info: &iceoryx2::port::BackpressureInfo| {
+                if on_backpressure() {
+                    BackpressureAction::Retry
+                } else {
+                    BackpressureAction::DiscardData
+                }
+            })
+            .create()
+            .map_err(|e| {
+                Error::transport(
+                    format!("cannot create publisher on {:?}", config.service),
+                    e,
+                )
+            })?;
+        let notifier = event.notifier_builder().create().map_err(|e| {
+            Error::transport(format!("cannot create notifier on {:?}", config.service), e)
+        })?;
+        Ok(ProducerPort {
+            config,
+            service,
+            publisher,
+            notifier,
+        })
+    }
+
+    pub fn subscriber_count(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory;
+        self.service.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// Consumer side of an edge.
+pub struct ConsumerPort {
+    pub config: EdgeConfig,
+    pub subscriber: TensorSubscriber,
+    pub listener: Listener<Ipc>,
+}
+
+impl ConsumerPort {
+    pub fn open(
+        node: &iceoryx2::node::Node<Ipc>,
+        config: EdgeConfig,
+        queue: usize,
+    ) -> Result<ConsumerPort> {
+        let service = config.open_data(node)?;
+        let event = config.open_event(node)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(queue.clamp(1, config.buffer))
+            .create()
+            .map_err(|e| {
+                Error::transport(
+                    format!("cannot create subscriber on {:?}", config.service),
+                    e,
+                )
+            })?;
+        let listener = event.listener_builder().create().map_err(|e| {
+            Error::transport(format!("cannot create listener on {:?}", config.service), e)
+        })?;
+        Ok(ConsumerPort {
+            config,
+            subscriber,
+            listener,
+        })
+    }
+}
+
+/// Remove the shared-memory resources of dead iceoryx2 nodes; returns how many were cleaned.
+pub fn cleanup_dead_nodes() -> usize {
+    let mut cleaned = 0;
+    let _ = iceoryx2::node::Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Quiet iceoryx2's own logger (it warns about a missing config file on every start).
+pub fn quiet_iceoryx2() {
+    iceoryx2::prelude::set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// The per-node statistics service: history 1, so a late subscriber sees the latest record.
+pub fn open_stats_service(
+    node: &iceoryx2::node::Node<Ipc>,
+    graph: &str,
+    node_id: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        Ipc,
+        crate::stats::NodeStats,
+        (),
+    >,
+> {
+    let name = stats_service_name(graph, node_id);
+    node.service_builder(&service_name(&name)?)
+        .publish_subscribe::<crate::stats::NodeStats>()
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .enable_safe_overflow(true)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(4)
+        .max_nodes(8)
+        .open_or_create()
+        .map_err(|e| Error::transport(format!("cannot open stats service {name:?}"), e))
+}

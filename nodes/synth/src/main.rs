@@ -1,0 +1,51 @@
+//! `gradeflow-synth`: a synthetic tensor source of any dtype and shape at a fixed rate.
+//!
+//! Every payload byte is `frame_id % 251` and the first 8 bytes hold the frame id
+//! (little endian), so `gradeflow-sink` with `verify = true` can check payload integrity.
+
+use gradeflow_core::prelude::*;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-synth",
+        "synthetic tensors of a given dtype and shape",
+    )
+    .param(
+        ParamContract::float("rate_hz")
+            .default(30.0)
+            .help("frames per second; 0 = as fast as consumers take them"),
+    )
+    .param(
+        ParamContract::string("dtype")
+            .default("f32")
+            .help("element type"),
+    )
+    .param(
+        ParamContract::array("shape")
+            .required()
+            .help("tensor shape, e.g. [128, 256]"),
+    )
+    .output(
+        PortContract::new("tensor")
+            .dtype_from_param("dtype")
+            .shape_from_param("shape"),
+    );
+    run_node(contract, |ctx| {
+        let rate: f64 = ctx.param("rate_hz")?;
+        let shape: Vec<u64> = ctx.param("shape")?;
+        let out = ctx.output("tensor")?;
+        let mut pacer = ctx.pacer(rate);
+        while let Some(meta) = ctx.next_frame(&mut pacer) {
+            out.publish(meta, &shape, |buf| fill_pattern(buf, meta.frame_id))?;
+        }
+        Ok(())
+    })
+}
+
+fn fill_pattern(buf: &mut [u8], frame_id: u64) {
+    buf.fill((frame_id % 251) as u8);
+    if buf.len() >= 8 {
+        buf[..8].copy_from_slice(&frame_id.to_le_bytes());
+    }
+}

@@ -1,0 +1,187 @@
+//! `gradeflow`: check, draw, run and benchmark dataflow graphs.
+
+mod bench;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use gradeflow_core::graph::{Graph, GraphError, check, dot};
+use gradeflow_core::supervisor::{self, Outcome, RunOptions};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "gradeflow",
+    version,
+    about = "Zero-copy tensor dataflow graphs over iceoryx2"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Validate a graph file without starting anything.
+    Check {
+        graph: PathBuf,
+        /// Only check the file itself: skip executables and their contracts.
+        #[arg(long)]
+        structure_only: bool,
+    },
+    /// Print the graph as Graphviz DOT.
+    Graph { graph: PathBuf },
+    /// Start every node of the graph and supervise it.
+    Run {
+        graph: PathBuf,
+        /// Sources stop after emitting N frames; the graph drains and exits.
+        #[arg(long)]
+        frames: Option<u64>,
+        /// Stop after this long, e.g. `30s` or `5m`.
+        #[arg(long, value_parser = humantime::parse_duration)]
+        duration: Option<Duration>,
+        /// Write per-node statistics as JSON here at exit.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// Seconds between status lines; 0 turns them off.
+        #[arg(long, default_value_t = 2.0)]
+        status_every: f64,
+        /// Grace period for nodes to stop after SIGTERM, in milliseconds.
+        #[arg(long, default_value_t = 1500)]
+        grace_ms: u64,
+    },
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        what: bench::BenchCmd,
+    },
+    /// Internal: one side of a benchmark, started by `gradeflow bench`.
+    #[command(hide = true)]
+    BenchPeer(bench::PeerArgs),
+}
+
+fn main() -> ExitCode {
+    gradeflow_core::logging::init();
+    let cli = Cli::parse();
+    match dispatch(cli.command) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(cmd: Cmd) -> Result<ExitCode> {
+    match cmd {
+        Cmd::Check {
+            graph,
+            structure_only,
+        } => Ok(check_cmd(&graph, structure_only)),
+        Cmd::Graph { graph } => match load(&graph) {
+            Some(g) => {
+                print!("{}", dot::to_dot(&g));
+                Ok(ExitCode::SUCCESS)
+            }
+            None => Ok(ExitCode::FAILURE),
+        },
+        Cmd::Run {
+            graph,
+            frames,
+            duration,
+            summary,
+            status_every,
+            grace_ms,
+        } => {
+            let Some(g) = load(&graph) else {
+                return Ok(ExitCode::FAILURE);
+            };
+            let env = check::check_environment(&g);
+            if env.has_errors() {
+                eprintln!("{env}");
+                return Ok(ExitCode::FAILURE);
+            }
+            let opts = RunOptions {
+                max_frames: frames,
+                duration,
+                status_interval: (status_every > 0.0)
+                    .then(|| Duration::from_secs_f64(status_every)),
+                grace: Duration::from_millis(grace_ms),
+                ..RunOptions::default()
+            };
+            let (outcome, report) = supervisor::run(&g, &opts)?;
+            if let Some(path) = summary {
+                let json = serde_json::to_string_pretty(&report)?;
+                std::fs::write(&path, json)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(match outcome {
+                Outcome::Completed | Outcome::Stopped(_) => {
+                    tracing::info!("graph {:?} {}", g.name(), report.outcome);
+                    ExitCode::SUCCESS
+                }
+                Outcome::Failed { node, reason } => {
+                    eprintln!(
+                        "error: graph {:?} stopped because node {node:?} failed: {reason}",
+                        g.name()
+                    );
+                    ExitCode::FAILURE
+                }
+            })
+        }
+        Cmd::Bench { what } => bench::run(what),
+        Cmd::BenchPeer(args) => bench::peer(args),
+    }
+}
+
+/// Load a graph, printing its diagnostics; `None` if it is invalid.
+fn load(path: &PathBuf) -> Option<Graph> {
+    match Graph::load(path) {
+        Ok(g) => {
+            if !g.warnings.0.is_empty() {
+                eprintln!("{}", g.warnings);
+            }
+            Some(g)
+        }
+        Err(GraphError::Invalid(d)) => {
+            eprintln!("{d}");
+            None
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            None
+        }
+    }
+}
+
+fn check_cmd(path: &PathBuf, structure_only: bool) -> ExitCode {
+    let Some(g) = load(path) else {
+        return ExitCode::FAILURE;
+    };
+    if !structure_only {
+        let env = check::check_environment(&g);
+        if !env.0.is_empty() {
+            eprintln!("{env}");
+        }
+        if env.has_errors() {
+            return ExitCode::FAILURE;
+        }
+    }
+    let edges: usize = g
+        .nodes()
+        .map(|n| {
+            n.inputs
+                .values()
+                .filter(|i| i.get_ref().0.from.is_some())
+                .count()
+        })
+        .sum();
+    println!(
+        "{}: ok — graph {:?}, {} nodes, {edges} edges",
+        path.display(),
+        g.name(),
+        g.spec.node.len()
+    );
+    ExitCode::SUCCESS
+}
