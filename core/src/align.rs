@@ -151,13 +151,22 @@ impl<T> Aligner<T> {
     }
 
     fn oldest_expired(&self, now: Instant) -> Option<u64> {
-        let any_ended = self.ended.iter().any(|e| *e);
+        // A frame can no longer complete once a partner input that lacks it has ended.
+        let orphaned = |i: usize, f: u64| {
+            self.queues
+                .iter()
+                .enumerate()
+                .any(|(j, q)| j != i && self.ended[j] && !q.iter().any(|p| p.frame_id == f))
+        };
         self.queues
             .iter()
-            .filter_map(VecDeque::front)
-            .filter(|p| any_ended || now.duration_since(p.arrived) >= self.timeout)
-            .min_by_key(|p| p.arrived)
-            .map(|p| p.frame_id)
+            .enumerate()
+            .filter_map(|(i, q)| q.front().map(|p| (i, p)))
+            .filter(|(i, p)| {
+                now.duration_since(p.arrived) >= self.timeout || orphaned(*i, p.frame_id)
+            })
+            .min_by_key(|(_, p)| p.arrived)
+            .map(|(_, p)| p.frame_id)
     }
 
     fn take(&mut self, frame_id: u64, partial: bool) -> Aligned<T> {
@@ -269,6 +278,20 @@ mod tests {
         assert_eq!(drops.unmatched, 1);
         a.end(0);
         assert!(a.finished());
+    }
+
+    #[test]
+    fn an_ended_input_does_not_release_frames_its_partner_may_still_deliver() {
+        let mut a = aligner(vec![false, false], AlignPolicy::Drop);
+        let t = Instant::now();
+        a.push(0, 5, 5, t);
+        a.end(0);
+        // Input 1 has not ended: frame 5 may still arrive on it.
+        let (set, drops) = a.next(t);
+        assert!(set.is_none());
+        assert_eq!(drops, Drops::default());
+        a.push(1, 5, 5, t);
+        assert_eq!(a.next(t).0.unwrap().frame_id, 5);
     }
 
     #[test]

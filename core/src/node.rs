@@ -59,7 +59,7 @@ pub mod env {
 }
 
 const STATS_INTERVAL: Duration = Duration::from_millis(200);
-/// How long a producer waits for its lossless consumers before the first frame.
+/// How long a producer waits for its consumers before the first frame.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -698,13 +698,14 @@ impl Output {
         Ok(())
     }
 
-    /// Lossless edges must not lose the first frames to a consumer that is still starting.
+    /// No edge may lose its first frames to a consumer that is still starting: frames sent
+    /// before a consumer connects would be lost without being counted anywhere.
     fn wait_for_consumers(&self) -> Result<()> {
         let o = &*self.inner;
         if *o.connected.borrow() {
             return Ok(());
         }
-        let want = o.port.config.lossless_consumers;
+        let want = o.port.config.consumers;
         let deadline = Instant::now() + CONNECT_TIMEOUT;
         while o.port.subscriber_count() < want {
             if stop_requested() {
@@ -712,7 +713,7 @@ impl Output {
             }
             if Instant::now() > deadline {
                 tracing::warn!(
-                    "output {:?}: {} of {want} lossless consumers connected after {CONNECT_TIMEOUT:?}; sending anyway",
+                    "output {:?}: {} of {want} consumers connected after {CONNECT_TIMEOUT:?}; sending anyway",
                     o.name,
                     o.port.subscriber_count()
                 );

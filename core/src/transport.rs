@@ -62,8 +62,8 @@ pub struct EdgeConfig {
     pub max_bytes: usize,
     /// Whether the segment may grow (symbolic shapes without `max_bytes`).
     pub growable: bool,
-    /// Consumers the producer waits for before its first frame on a lossless edge.
-    pub lossless_consumers: usize,
+    /// Graph consumers the producer waits for before its first frame.
+    pub consumers: usize,
 }
 
 impl EdgeConfig {
@@ -99,7 +99,7 @@ impl EdgeConfig {
             max_nodes: consumers.len() + SPARE_SUBSCRIBERS + MAX_PUBLISHERS + 2,
             max_bytes: max_bytes.max(1),
             growable,
-            lossless_consumers: lossless,
+            consumers: consumers.len(),
         })
     }
 

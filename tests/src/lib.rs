@@ -1,1 +1,147 @@
-//! Integration tests live in tests/tests/.
+//! Helpers for the cross-process integration tests in `tests/tests/`: they start the real
+//! `gradeflow` binary and real node processes, talking over real iceoryx2 shared memory.
+//!
+//! The binaries must be built first (`cargo build --release --workspace`), which the
+//! README's test command does.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+/// A workspace binary from the same target directory as the running test.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: build the workspace first (cargo build --release --workspace)",
+        path.display()
+    );
+    path
+}
+
+/// A graph name no other test (or test run) uses, so their shared memory never mixes.
+pub fn unique_name(prefix: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!(
+        "{prefix}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// A scratch directory holding a graph file; `{name}` and `{dir}` in the text are replaced.
+pub struct Scratch {
+    pub dir: tempfile::TempDir,
+    pub name: String,
+}
+
+impl Scratch {
+    pub fn new(prefix: &str) -> Scratch {
+        Scratch {
+            dir: tempfile::tempdir().expect("tempdir"),
+            name: unique_name(prefix),
+        }
+    }
+
+    pub fn path(&self, file: &str) -> PathBuf {
+        self.dir.path().join(file)
+    }
+
+    pub fn graph(&self, text: &str) -> PathBuf {
+        let text = text
+            .replace("{name}", &self.name)
+            .replace("{dir}", &self.dir.path().display().to_string());
+        let path = self.path("graph.toml");
+        std::fs::write(&path, text).expect("write graph");
+        path
+    }
+
+    pub fn json(&self, file: &str) -> serde_json::Value {
+        let text = std::fs::read_to_string(self.path(file))
+            .unwrap_or_else(|e| panic!("cannot read {file}: {e}"));
+        serde_json::from_str(&text).expect("valid JSON")
+    }
+}
+
+/// `gradeflow run GRAPH ARGS…` with logs captured to `run.log` in the scratch dir.
+pub fn start_run(s: &Scratch, graph: &Path, args: &[&str]) -> Child {
+    let log = std::fs::File::create(s.path("run.log")).expect("log file");
+    Command::new(bin("gradeflow"))
+        .arg("run")
+        .arg(graph)
+        .args(["--summary"])
+        .arg(s.path("summary.json"))
+        .args(["--status-every", "0"])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(log.try_clone().expect("dup log"))
+        .stderr(log)
+        .spawn()
+        .expect("start gradeflow run")
+}
+
+/// Wait for a child, killing it (and failing) after `timeout`.
+pub fn wait_for(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().expect("try_wait") {
+            return status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("process did not finish within {timeout:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+pub fn log(s: &Scratch) -> String {
+    std::fs::read_to_string(s.path("run.log")).unwrap_or_default()
+}
+
+/// Pid of the node process `node_id` started by supervisor `parent`, read from /proc.
+pub fn node_pid(parent: u32, node_id: &str) -> Option<u32> {
+    let want = format!("GRADEFLOW_NODE={node_id}");
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        let ppid = stat
+            .rfind(')')
+            .and_then(|i| stat[i + 2..].split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        if ppid != Some(parent) {
+            continue;
+        }
+        let env = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
+        if env.split(|b| *b == 0).any(|v| v == want.as_bytes()) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+/// Poll `f` until it returns `Some`, or fail after `timeout`.
+pub fn eventually<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {timeout:?} waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}

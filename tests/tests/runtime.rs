@@ -1,0 +1,425 @@
+//! Real graphs of real node processes over real iceoryx2, started by the real supervisor.
+
+use gradeflow_core::graph::Graph;
+use gradeflow_core::transport::{self, ConsumerPort, EdgeConfig};
+use gradeflow_tests::*;
+use std::time::{Duration, Instant};
+
+fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
+    &summary["nodes"][id]
+}
+
+fn u(v: &serde_json::Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
+}
+
+#[test]
+fn four_node_graph_moves_1000_frames_without_loss() {
+    let s = Scratch::new("lossless");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 1000.0, dtype = "f32", shape = [64, 256] }
+[node.outputs.tensor]
+dtype = "f32"
+shape = [64, 256]
+
+[[node]]
+id = "a"
+exec = "gradeflow-passthrough"
+inputs = { in = "src/tensor" }
+[node.outputs.out]
+dtype = "f32"
+shape = [64, 256]
+
+[[node]]
+id = "b"
+exec = "gradeflow-passthrough"
+params = { delay_ms = 0.5 }
+inputs = { in = "a/out" }
+[node.outputs.out]
+dtype = "f32"
+shape = [64, 256]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+params = { verify = true, report = "{dir}/report.json" }
+inputs = { x = { from = "b/out", queue = 2 } }
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--frames", "1000"]);
+    let status = wait_for(&mut run, Duration::from_secs(60));
+    assert!(status.success(), "run failed: {}", log(&s));
+    let report = s.json("report.json");
+    let x = &report["inputs"]["x"];
+    assert_eq!(u(&x["frames"]), 1000, "{report}");
+    assert_eq!((u(&x["first_frame"]), u(&x["last_frame"])), (0, 999));
+    assert_eq!(
+        u(&x["gaps"]) + u(&x["repeats"]) + u(&x["corrupt"]),
+        0,
+        "{report}"
+    );
+    let summary = s.json("summary.json");
+    assert_eq!(summary["outcome"], "completed");
+    for id in ["src", "a", "b", "sink"] {
+        assert_eq!(u(&node(&summary, id)["frames"]), 1000, "{id}: {summary}");
+        assert_eq!(u(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
+    }
+    // The slow middle node back-pressured the source instead of losing frames.
+    assert!(node(&summary, "sink")["latency_p50_ms"].as_f64().unwrap() > 0.0);
+    assert!(node(&summary, "src")["cpu_ms_per_frame"].as_f64().unwrap() > 0.0);
+    assert!(node(&summary, "src")["peak_rss_mb"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn latest_only_edge_drops_old_frames_without_stalling_the_producer() {
+    let s = Scratch::new("latest");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 200.0, dtype = "u8", shape = [4096] }
+[node.outputs.tensor]
+dtype = "u8"
+shape = [4096]
+
+[[node]]
+id = "slow"
+exec = "gradeflow-sink"
+params = { delay_ms = 40.0, verify = true, report = "{dir}/report.json" }
+inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--frames", "400"]);
+    let status = wait_for(&mut run, Duration::from_secs(30));
+    assert!(status.success(), "run failed: {}", log(&s));
+    let summary = s.json("summary.json");
+    let src = node(&summary, "src");
+    let slow = node(&summary, "slow");
+    assert_eq!(u(&src["frames"]), 400);
+    // 400 frames at 200 Hz take 2 s when nothing stalls the source.
+    let hz = src["hz"].as_f64().unwrap();
+    assert!(hz > 170.0, "source stalled: {hz} Hz\n{summary}");
+    let got = u(&slow["frames"]);
+    let dropped = u(&slow["dropped"]);
+    assert!(
+        got < 200,
+        "the slow consumer cannot have taken {got} frames"
+    );
+    assert!(dropped > 0, "drops must be counted: {summary}");
+    // Every frame is accounted for: received or counted as dropped.
+    assert_eq!(got + dropped, 400, "{summary}");
+    let report = s.json("report.json");
+    assert_eq!(u(&report["inputs"]["x"]["corrupt"]), 0);
+}
+
+#[test]
+fn killed_node_restarts_and_produces_within_two_seconds() {
+    let s = Scratch::new("restart");
+    let graph_path = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 100.0, dtype = "u8", shape = [1024] }
+[node.outputs.tensor]
+dtype = "u8"
+shape = [1024]
+
+[[node]]
+id = "pass"
+exec = "gradeflow-passthrough"
+inputs = { in = "src/tensor" }
+restart = { policy = "on-failure", backoff_ms = 100 }
+[node.outputs.out]
+dtype = "u8"
+shape = [1024]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { x = { from = "pass/out", overflow = "latest" } }
+"#,
+    );
+    let mut run = start_run(&s, &graph_path, &["--duration", "8s"]);
+    let sup = run.id();
+    let pid = eventually(Duration::from_secs(5), "the pass node", || {
+        node_pid(sup, "pass")
+    });
+
+    // Tap both edges as a spare subscriber, as a monitor would.
+    let graph = Graph::load(&graph_path).expect("graph");
+    transport::quiet_iceoryx2();
+    let tap_node = transport::create_iox_node(&format!("tap-{}", s.name)).expect("tap node");
+    let tap = |n: &str, o: &str| {
+        let cfg = EdgeConfig::for_output(&graph, n, o).unwrap();
+        ConsumerPort::open(&tap_node, cfg, 4).expect("tap")
+    };
+    let src_tap = tap("src", "tensor");
+    let pass_tap = tap("pass", "out");
+    let drain = |p: &ConsumerPort| {
+        let mut last = None;
+        while let Ok(Some(smp)) = p.subscriber.receive() {
+            last = Some(*smp.user_header());
+        }
+        last
+    };
+    eventually(Duration::from_secs(5), "frames through pass", || {
+        drain(&pass_tap)
+    });
+
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    let killed = Instant::now();
+    let mut src_frames = vec![];
+    let restarted = eventually(
+        Duration::from_secs(4),
+        "frames from the restarted pass",
+        || {
+            if let Some(h) = drain(&src_tap) {
+                src_frames.push((killed.elapsed(), h.frame_id));
+            }
+            drain(&pass_tap)
+                .filter(|h| h.epoch == 1)
+                .map(|_| killed.elapsed())
+        },
+    );
+    assert!(
+        restarted < Duration::from_secs(2),
+        "restart took {restarted:?}"
+    );
+    // The source kept producing while pass was down.
+    assert!(src_frames.len() >= 2, "source stalled: {src_frames:?}");
+    let (_, first) = src_frames[0];
+    let (_, last) = *src_frames.last().unwrap();
+    assert!(last > first, "source stalled: {src_frames:?}");
+
+    let status = wait_for(&mut run, Duration::from_secs(20));
+    assert!(status.success(), "run failed: {}", log(&s));
+    let summary = s.json("summary.json");
+    assert_eq!(u(&node(&summary, "pass")["restarts"]), 1, "{summary}");
+    assert_eq!(u(&node(&summary, "src")["restarts"]), 0);
+    assert!(log(&s).contains("restarting pass"), "{}", log(&s));
+}
+
+#[test]
+fn sigint_stops_the_graph_quickly_and_leaves_nothing_behind() {
+    let s = Scratch::new("sigint");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 50.0, dtype = "f32", shape = [256, 256] }
+[node.outputs.tensor]
+dtype = "f32"
+shape = [256, 256]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { x = "src/tensor" }
+"#,
+    );
+    for round in 0..2 {
+        let mut run = start_run(&s, &graph, &[]);
+        let sup = run.id();
+        eventually(Duration::from_secs(5), "both nodes", || {
+            (node_pid(sup, "src").is_some() && node_pid(sup, "sink").is_some()).then_some(())
+        });
+        std::thread::sleep(Duration::from_millis(500));
+        unsafe { libc::kill(sup as i32, libc::SIGINT) };
+        let t = Instant::now();
+        let status = wait_for(&mut run, Duration::from_secs(10));
+        let took = t.elapsed();
+        assert!(status.success(), "round {round}: {}", log(&s));
+        assert!(
+            took < Duration::from_secs(2),
+            "round {round}: stopping took {took:?}"
+        );
+        let summary = s.json("summary.json");
+        assert_eq!(summary["outcome"], "stopped: interrupted by signal");
+        assert!(u(&node(&summary, "sink")["frames"]) > 0, "{summary}");
+        assert_eq!(
+            leftover_nodes(&s.name),
+            0,
+            "round {round}: stale iceoryx2 nodes"
+        );
+    }
+}
+
+/// iceoryx2 nodes (alive or dead) that still belong to graph `name`.
+fn leftover_nodes(name: &str) -> usize {
+    use iceoryx2::node::NodeView;
+    use iceoryx2::prelude::*;
+    let prefix = format!("gradeflow/{name}/");
+    let mut n = 0;
+    let _ = iceoryx2::node::Node::<ipc::Service>::list(Config::global_config(), |state| {
+        let details = match &state {
+            NodeState::Alive(v) => v.details().clone(),
+            NodeState::Dead(v) => v.details().clone(),
+            _ => None,
+        };
+        if details.is_some_and(|d| d.name().as_str().starts_with(&prefix)) {
+            n += 1;
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
+#[test]
+fn failing_node_without_restart_stops_the_graph_with_an_error() {
+    let s = Scratch::new("fail");
+    let script = s.path("fail.sh");
+    std::fs::write(
+        &script,
+        "#!/bin/sh\nsleep 0.3\necho 'giving up' >&2\nexit 3\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-tick"
+params = { rate_hz = 20.0 }
+[node.outputs.tick]
+dtype = "u64"
+shape = [1]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { t = "src/tick" }
+
+[[node]]
+id = "flaky"
+exec = "./fail.sh"
+contract = false
+"#,
+    );
+    let t = Instant::now();
+    let mut run = start_run(&s, &graph, &[]);
+    let status = wait_for(&mut run, Duration::from_secs(10));
+    assert_eq!(status.code(), Some(1), "{}", log(&s));
+    assert!(t.elapsed() < Duration::from_secs(5));
+    let log = log(&s);
+    assert!(
+        log.contains("node \"flaky\" failed: exit status 3"),
+        "{log}"
+    );
+    assert!(
+        log.contains("giving up"),
+        "node stderr must be forwarded: {log}"
+    );
+    let summary = s.json("summary.json");
+    assert!(summary["outcome"].as_str().unwrap().starts_with("failed"));
+}
+
+#[test]
+fn two_inputs_are_aligned_by_frame_id() {
+    let s = Scratch::new("align");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "a"
+exec = "gradeflow-synth"
+params = { rate_hz = 200.0, dtype = "u8", shape = [100] }
+[node.outputs.tensor]
+dtype = "u8"
+shape = [100]
+
+[[node]]
+id = "b"
+exec = "gradeflow-synth"
+params = { rate_hz = 200.0, dtype = "f32", shape = [10, 10] }
+[node.outputs.tensor]
+dtype = "f32"
+shape = [10, 10]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+params = { verify = true, report = "{dir}/report.json" }
+inputs = { u = "a/tensor", v = "b/tensor" }
+align = { timeout_ms = 500 }
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--frames", "300"]);
+    assert!(
+        wait_for(&mut run, Duration::from_secs(30)).success(),
+        "{}",
+        log(&s)
+    );
+    let report = s.json("report.json");
+    for input in ["u", "v"] {
+        let r = &report["inputs"][input];
+        assert_eq!(u(&r["frames"]), 300, "{report}");
+        assert_eq!(u(&r["gaps"]) + u(&r["corrupt"]), 0, "{report}");
+    }
+    let summary = s.json("summary.json");
+    assert_eq!(u(&node(&summary, "sink")["frames"]), 300);
+    assert_eq!(u(&node(&summary, "sink")["dropped"]), 0);
+}
+
+#[test]
+fn a_second_instance_of_a_running_graph_is_refused() {
+    let s = Scratch::new("twice");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-tick"
+[node.outputs.tick]
+dtype = "u64"
+shape = [1]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { t = "src/tick" }
+"#,
+    );
+    let mut first = start_run(&s, &graph, &["--duration", "3s"]);
+    let sup = first.id();
+    eventually(Duration::from_secs(5), "first instance", || {
+        node_pid(sup, "sink")
+    });
+    let out = std::process::Command::new(bin("gradeflow"))
+        .args(["run"])
+        .arg(&graph)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("already running"));
+    assert!(
+        wait_for(&mut first, Duration::from_secs(10)).success(),
+        "{}",
+        log(&s)
+    );
+}
