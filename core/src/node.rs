@@ -524,6 +524,7 @@ impl NodeContext {
             wake: spec.wake,
             shared: self.shared.clone(),
             sink: spec.outputs.is_empty(),
+            first_run: self.epoch == 0,
         })
     }
 
@@ -781,6 +782,8 @@ pub struct Inputs {
     wake: WakeMode,
     shared: Rc<Shared>,
     sink: bool,
+    /// This process is the node's first incarnation (epoch 0).
+    first_run: bool,
 }
 
 impl Inputs {
@@ -853,12 +856,15 @@ impl Inputs {
                     }
                 };
                 let h = *sample.user_header();
-                if let Some((epoch, seq)) = port.last
-                    && epoch == h.epoch
-                    && h.seq > seq + 1
-                {
-                    self.shared.stats.borrow_mut().dropped_overflow += h.seq - seq - 1;
-                }
+                let lost = match port.last {
+                    Some((epoch, seq)) if epoch == h.epoch => h.seq.saturating_sub(seq + 1),
+                    // Producers wait for their graph consumers before the first frame, so
+                    // when both sides are on their first run, samples before the first one
+                    // received were lost in the ring, not sent before we subscribed.
+                    None if self.first_run && h.epoch == 0 => h.seq,
+                    _ => 0,
+                };
+                self.shared.stats.borrow_mut().dropped_overflow += lost;
                 port.last = Some((h.epoch, h.seq));
                 if h.is_end_of_stream() {
                     self.aligner.end(i);

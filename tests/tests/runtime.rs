@@ -15,6 +15,7 @@ fn u(v: &serde_json::Value) -> u64 {
 
 #[test]
 fn four_node_graph_moves_1000_frames_without_loss() {
+    let _serial = serial();
     let s = Scratch::new("lossless");
     let graph = s.graph(
         r#"
@@ -79,6 +80,7 @@ inputs = { x = { from = "b/out", queue = 2 } }
 
 #[test]
 fn latest_only_edge_drops_old_frames_without_stalling_the_producer() {
+    let _serial = serial();
     let s = Scratch::new("latest");
     let graph = s.graph(
         r#"
@@ -125,6 +127,7 @@ inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
 
 #[test]
 fn killed_node_restarts_and_produces_within_two_seconds() {
+    let _serial = serial();
     let s = Scratch::new("restart");
     let graph_path = s.graph(
         r#"
@@ -216,6 +219,7 @@ inputs = { x = { from = "pass/out", overflow = "latest" } }
 
 #[test]
 fn sigint_stops_the_graph_quickly_and_leaves_nothing_behind() {
+    let _serial = serial();
     let s = Scratch::new("sigint");
     let graph = s.graph(
         r#"
@@ -285,6 +289,7 @@ fn leftover_nodes(name: &str) -> usize {
 
 #[test]
 fn failing_node_without_restart_stops_the_graph_with_an_error() {
+    let _serial = serial();
     let s = Scratch::new("fail");
     let script = s.path("fail.sh");
     std::fs::write(
@@ -337,6 +342,7 @@ contract = false
 
 #[test]
 fn two_inputs_are_aligned_by_frame_id() {
+    let _serial = serial();
     let s = Scratch::new("align");
     let graph = s.graph(
         r#"
@@ -386,6 +392,7 @@ align = { timeout_ms = 500 }
 
 #[test]
 fn a_second_instance_of_a_running_graph_is_refused() {
+    let _serial = serial();
     let s = Scratch::new("twice");
     let graph = s.graph(
         r#"

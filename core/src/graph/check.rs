@@ -310,22 +310,23 @@ fn check_cycles(graph: &Graph, rep: &mut Reporter) {
             }
         }
     }
-    if let Err(cycle) = petgraph::algo::toposort(&g, None) {
-        let id = cycle.node_id();
-        if let Some(node) = graph
-            .spec
-            .node
-            .iter()
-            .find(|n| n.get_ref().id.get_ref() == id)
-        {
-            let members: Vec<&str> = petgraph::algo::tarjan_scc(&g)
-                .into_iter()
-                .find(|scc| scc.contains(&id))
-                .unwrap_or_default();
+    if petgraph::algo::toposort(&g, None).is_err() {
+        let position = |id: &str| graph.nodes().position(|n| n.id.get_ref() == id);
+        for mut scc in petgraph::algo::tarjan_scc(&g) {
+            if scc.len() == 1 && !g.contains_edge(scc[0], scc[0]) {
+                continue;
+            }
+            // Report at the cycle's first node in the file, members in file order.
+            scc.sort_by_key(|id| position(id));
+            let first = graph.node(scc[0]).expect("known node");
             rep.error(
-                node.get_ref().id.span(),
-                format!("node.{id}.inputs"),
-                format!("the graph has a cycle through {}", members.join(" → ")),
+                first.id.span(),
+                format!("node.{}.inputs", scc[0]),
+                format!(
+                    "the graph has a cycle through {} → {}",
+                    scc.join(" → "),
+                    scc[0]
+                ),
             );
         }
     }

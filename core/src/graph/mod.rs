@@ -139,7 +139,11 @@ fn parse_spec(path: &Path, source: &str) -> Result<GraphSpec, Diagnostics> {
         Ok(spec) => Ok(spec),
         Err(e) => {
             let span = e.inner().span().unwrap_or(0..0);
-            let path = e.path().to_string();
+            // Spanned<T> shows up in serde's path as a private field name.
+            let path = e
+                .path()
+                .to_string()
+                .replace("$__serde_spanned_private_value.", "");
             let key = if path == "." {
                 key_at(source, span.start)
             } else {

@@ -2,6 +2,7 @@
 //!
 //! Every payload byte is `frame_id % 251` and the first 8 bytes hold the frame id
 //! (little endian), so `gradeflow-sink` with `verify = true` can check payload integrity.
+//! With `from_file`, every frame instead carries the file's bytes (a fixed test tensor).
 
 use gradeflow_core::prelude::*;
 use std::process::ExitCode;
@@ -26,6 +27,11 @@ fn main() -> ExitCode {
             .required()
             .help("tensor shape, e.g. [128, 256]"),
     )
+    .param(
+        ParamContract::path("from_file")
+            .default("")
+            .help("raw little-endian tensor to publish every frame"),
+    )
     .output(
         PortContract::new("tensor")
             .dtype_from_param("dtype")
@@ -34,10 +40,35 @@ fn main() -> ExitCode {
     run_node(contract, |ctx| {
         let rate: f64 = ctx.param("rate_hz")?;
         let shape: Vec<u64> = ctx.param("shape")?;
+        let from_file: String = ctx.param("from_file")?;
         let out = ctx.output("tensor")?;
+        let fixed = if from_file.is_empty() {
+            None
+        } else {
+            let path = ctx.graph().dir().join(&from_file);
+            let bytes = std::fs::read(&path).map_err(|e| Error::Param {
+                name: "from_file".into(),
+                message: format!("cannot read {}: {e}", path.display()),
+            })?;
+            let want = shape.iter().product::<u64>() as usize * out.spec().dtype.size();
+            if bytes.len() != want {
+                return Err(Error::Param {
+                    name: "from_file".into(),
+                    message: format!(
+                        "{} holds {} bytes, shape {shape:?} needs {want}",
+                        path.display(),
+                        bytes.len()
+                    ),
+                });
+            }
+            Some(bytes)
+        };
         let mut pacer = ctx.pacer(rate);
         while let Some(meta) = ctx.next_frame(&mut pacer) {
-            out.publish(meta, &shape, |buf| fill_pattern(buf, meta.frame_id))?;
+            match &fixed {
+                Some(bytes) => out.publish(meta, &shape, |buf| buf.copy_from_slice(bytes))?,
+                None => out.publish(meta, &shape, |buf| fill_pattern(buf, meta.frame_id))?,
+            }
         }
         Ok(())
     })
