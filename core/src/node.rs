@@ -878,7 +878,7 @@ impl Inputs {
                         self.shared.add_drops(drops);
                     }
                     Err(why) => {
-                        self.shared.stats.borrow_mut().dropped_unmatched += 1;
+                        self.shared.stats.borrow_mut().dropped_malformed += 1;
                         if !port.rejected_logged {
                             port.rejected_logged = true;
                             tracing::error!(

@@ -21,6 +21,8 @@ pub struct NodeStats {
     pub dropped_unmatched: u64,
     /// Samples a lossless consumer never got because the producer gave up (shutdown).
     pub dropped_backpressure: u64,
+    /// Received tensors rejected as malformed (bad header, wrong dtype or shape).
+    pub dropped_malformed: u64,
     /// Acquisition-to-publish latency of this node's outputs (for sinks: to receive).
     pub latency_p50_ns: u64,
     pub latency_p99_ns: u64,

@@ -33,6 +33,7 @@ shape = [64, 256]
 [[node]]
 id = "a"
 exec = "gradeflow-passthrough"
+wake = "spin"
 inputs = { in = "src/tensor" }
 [node.outputs.out]
 dtype = "f32"
@@ -429,4 +430,115 @@ inputs = { t = "src/tick" }
         "{}",
         log(&s)
     );
+}
+
+#[test]
+fn a_node_that_ignores_sigterm_is_killed_after_the_grace_period() {
+    let _serial = serial();
+    let s = Scratch::new("straggler");
+    let script = s.path("stubborn.sh");
+    std::fs::write(
+        &script,
+        "#!/bin/sh\ntrap '' TERM\nwhile true; do sleep 0.05; done\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "stubborn"
+exec = "./stubborn.sh"
+contract = false
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--duration", "1s", "--grace-ms", "500"]);
+    let t = Instant::now();
+    let status = wait_for(&mut run, Duration::from_secs(10));
+    assert!(status.success(), "{}", log(&s));
+    let took = t.elapsed();
+    assert!(took < Duration::from_secs(3), "took {took:?}");
+    assert!(
+        log(&s).contains("stubborn did not stop within 500ms; killing it"),
+        "{}",
+        log(&s)
+    );
+}
+
+#[test]
+fn nodes_started_by_hand_form_a_graph_without_the_supervisor() {
+    let _serial = serial();
+    let s = Scratch::new("byhand");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 500.0, dtype = "i16", shape = [8, 8] }
+[node.outputs.tensor]
+dtype = "i16"
+shape = [8, 8]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+params = { verify = true, report = "{dir}/report.json" }
+inputs = { x = "src/tensor" }
+"#,
+    );
+    let start = |exe: &str, id: &str| {
+        std::process::Command::new(bin(exe))
+            .arg("--graph")
+            .arg(&graph)
+            .args(["--node", id])
+            .env("GRADEFLOW_MAX_FRAMES", "200")
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut sink = start("gradeflow-sink", "sink");
+    let mut src = start("gradeflow-synth", "src");
+    assert!(wait_for(&mut src, Duration::from_secs(10)).success());
+    assert!(
+        wait_for(&mut sink, Duration::from_secs(10)).success(),
+        "sink must end at end-of-stream"
+    );
+    let report = s.json("report.json");
+    assert_eq!(u(&report["inputs"]["x"]["frames"]), 200, "{report}");
+    assert_eq!(u(&report["inputs"]["x"]["corrupt"]), 0);
+}
+
+#[test]
+fn ipc_bench_measures_all_three_transports() {
+    let _serial = serial();
+    let s = Scratch::new("bench");
+    let json = s.path("bench.json");
+    let out = std::process::Command::new(bin("gradeflow"))
+        .args([
+            "bench", "ipc", "--sizes", "1K,64K", "--count", "30", "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let records: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(records.len(), 6);
+    for r in &records {
+        for key in ["p50_us", "p99_us", "max_us", "msgs_per_s"] {
+            assert!(r[key].as_f64().unwrap() > 0.0, "{r}");
+        }
+        assert!(r["p50_us"].as_f64() <= r["p99_us"].as_f64());
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("sdk/raw p50"), "{stdout}");
 }

@@ -455,7 +455,7 @@ impl Supervisor<'_> {
                 p.hz,
                 p.stats.latency_p50_ns as f64 / 1e6,
                 p.stats.latency_p99_ns as f64 / 1e6,
-                p.carried.dropped + p.stats.dropped(),
+                p.carried.dropped() + p.stats.dropped(),
                 p.restarts,
                 per_frame,
             ));

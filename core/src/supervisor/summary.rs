@@ -11,7 +11,12 @@ use std::time::Duration;
 #[derive(Debug, Default, Clone)]
 pub struct Carried {
     pub frames: u64,
-    pub dropped: u64,
+    /// Drop counters, summed like [`NodeStats`]' fields of the same names.
+    pub dropped_overflow: u64,
+    pub dropped_stale: u64,
+    pub dropped_unmatched: u64,
+    pub dropped_backpressure: u64,
+    pub dropped_malformed: u64,
     /// CPU time of reaped processes, as the kernel accounted it.
     pub cpu: Duration,
     pub peak_rss_kb: u64,
@@ -23,7 +28,11 @@ impl Carried {
     /// Fold the final statistics of an incarnation that has been replaced.
     pub fn absorb(&mut self, s: &NodeStats) {
         self.frames += s.frames();
-        self.dropped += s.dropped();
+        self.dropped_overflow += s.dropped_overflow;
+        self.dropped_stale += s.dropped_stale;
+        self.dropped_unmatched += s.dropped_unmatched;
+        self.dropped_backpressure += s.dropped_backpressure;
+        self.dropped_malformed += s.dropped_malformed;
         self.span(s);
     }
 
@@ -34,6 +43,14 @@ impl Carried {
             self.first_frame_ns = s.first_frame_ns;
         }
         self.last_frame_ns = self.last_frame_ns.max(s.last_frame_ns);
+    }
+
+    pub fn dropped(&self) -> u64 {
+        self.dropped_overflow
+            + self.dropped_stale
+            + self.dropped_unmatched
+            + self.dropped_backpressure
+            + self.dropped_malformed
     }
 
     pub fn add_process(&mut self, r: &Reaped) {
@@ -51,12 +68,20 @@ pub struct NodeSummary {
     pub latency_p99_ms: f64,
     pub cpu_ms_per_frame: f64,
     pub peak_rss_mb: f64,
+    /// All frames lost or discarded, the sum of the `dropped_*` counts below.
     pub dropped: u64,
     pub restarts: u32,
+    /// Lost in a latest-only ring before the node received them.
     pub dropped_overflow: u64,
+    /// Skipped because a newer frame was queued (latest-only inputs).
     pub dropped_stale: u64,
+    /// Discarded because partner inputs never delivered the same frame id.
     pub dropped_unmatched: u64,
+    /// Not delivered to a lossless consumer because the producer was stopping.
     pub dropped_backpressure: u64,
+    /// Received tensors rejected as malformed.
+    pub dropped_malformed: u64,
+    /// Total CPU time of the node's processes.
     pub cpu_ms: f64,
 }
 
@@ -83,12 +108,13 @@ impl NodeSummary {
                 0.0
             },
             peak_rss_mb: carried.peak_rss_kb as f64 / 1024.0,
-            dropped: carried.dropped + last.dropped(),
+            dropped: carried.dropped() + last.dropped(),
             restarts,
-            dropped_overflow: last.dropped_overflow,
-            dropped_stale: last.dropped_stale,
-            dropped_unmatched: last.dropped_unmatched,
-            dropped_backpressure: last.dropped_backpressure,
+            dropped_overflow: carried.dropped_overflow + last.dropped_overflow,
+            dropped_stale: carried.dropped_stale + last.dropped_stale,
+            dropped_unmatched: carried.dropped_unmatched + last.dropped_unmatched,
+            dropped_backpressure: carried.dropped_backpressure + last.dropped_backpressure,
+            dropped_malformed: carried.dropped_malformed + last.dropped_malformed,
             cpu_ms,
         }
     }
