@@ -1,0 +1,33 @@
+//! Per-frame cost of the radar simulator: `cargo run --release -p gradeflow-radar --example sim_timing`.
+use gradeflow_radar::FmcwConfig;
+use gradeflow_radar::sim::{self, SimParams, Synthesizer};
+use gradeflow_scene::Building;
+use std::time::Instant;
+
+fn main() {
+    let cfg = FmcwConfig::grt_indoor();
+    let p = SimParams::default();
+    let synth = Synthesizer::new(cfg.clone());
+    let mut out = vec![faer::c32::new(0.0, 0.0); 64 * 3 * 4 * 256];
+    let (mut t_scene, mut t_synth, mut n_pts) = (0.0, 0.0, 0);
+    let frames = 100;
+    for f in 0..frames {
+        let b = Building::generate(f / 10);
+        let t0 = Instant::now();
+        let scene = b.snapshot(f, 10.0, 12.0);
+        let pts = sim::scatterers(&scene, &cfg, &p);
+        let t1 = Instant::now();
+        synth.synthesize(&pts, p.noise, f, &mut out);
+        let t2 = Instant::now();
+        t_scene += (t1 - t0).as_secs_f64();
+        t_synth += (t2 - t1).as_secs_f64();
+        n_pts += pts.len();
+    }
+    let n = frames as f64;
+    println!(
+        "scatterers/frame {:.0}, scene+rays {:.2} ms, synthesis {:.2} ms",
+        n_pts as f64 / n,
+        t_scene / n * 1e3,
+        t_synth / n * 1e3
+    );
+}

@@ -1,0 +1,7 @@
+//! The radar front end: FMCW configuration, the IWR1843 virtual array, and the simulator
+//! behind the `gradeflow-radar` node's `sim` mode.
+
+pub mod config;
+pub mod sim;
+
+pub use config::FmcwConfig;

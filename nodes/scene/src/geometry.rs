@@ -1,0 +1,113 @@
+//! Axis-aligned boxes and rays.
+
+use glam::Vec3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ray {
+    pub origin: Vec3,
+    /// Unit direction.
+    pub dir: Vec3,
+    inv: Vec3,
+}
+
+impl Ray {
+    pub fn new(origin: Vec3, dir: Vec3) -> Ray {
+        let dir = dir.normalize();
+        Ray {
+            origin,
+            dir,
+            inv: dir.recip(),
+        }
+    }
+
+    pub fn at(&self, t: f32) -> Vec3 {
+        self.origin + self.dir * t
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+/// Where a ray hit: distance along the ray, outward surface normal, object index.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub normal: Vec3,
+    pub object: u32,
+}
+
+impl Aabb {
+    /// The box spanned by two corners in any order.
+    pub fn new(a: Vec3, b: Vec3) -> Aabb {
+        Aabb {
+            min: a.min(b),
+            max: a.max(b),
+        }
+    }
+
+    pub fn center(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
+
+    pub fn translated(&self, d: Vec3) -> Aabb {
+        Aabb {
+            min: self.min + d,
+            max: self.max + d,
+        }
+    }
+
+    /// Distance from `p` to the box (0 inside).
+    pub fn distance(&self, p: Vec3) -> f32 {
+        (self.min - p).max(p - self.max).max(Vec3::ZERO).length()
+    }
+
+    /// Slab test: entry distance in (0, max_t) and the normal of the face entered.
+    /// Rays starting inside a box do not hit it (the rig never stands inside geometry).
+    pub fn intersect(&self, ray: &Ray, max_t: f32) -> Option<(f32, Vec3)> {
+        let t1 = (self.min - ray.origin) * ray.inv;
+        let t2 = (self.max - ray.origin) * ray.inv;
+        let tmin = t1.min(t2);
+        let tmax = t1.max(t2);
+        let enter = tmin.max_element();
+        let exit = tmax.min_element();
+        if enter > exit || enter <= 1e-4 || enter >= max_t {
+            return None;
+        }
+        // The entered face is on the axis whose slab was entered last.
+        let axis = if enter == tmin.x {
+            0
+        } else if enter == tmin.y {
+            1
+        } else {
+            2
+        };
+        let mut normal = Vec3::ZERO;
+        normal[axis] = -ray.dir[axis].signum();
+        Some((enter, normal))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_hits_box_face_with_outward_normal() {
+        let b = Aabb::new(Vec3::new(2.0, -1.0, -1.0), Vec3::new(3.0, 1.0, 1.0));
+        let (t, n) = b.intersect(&Ray::new(Vec3::ZERO, Vec3::X), 10.0).unwrap();
+        assert!((t - 2.0).abs() < 1e-6);
+        assert_eq!(n, Vec3::new(-1.0, 0.0, 0.0));
+        assert!(b.intersect(&Ray::new(Vec3::ZERO, -Vec3::X), 10.0).is_none());
+        assert!(b.intersect(&Ray::new(Vec3::ZERO, Vec3::X), 1.5).is_none());
+    }
+
+    #[test]
+    fn distance_is_zero_inside() {
+        let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
+        assert_eq!(b.distance(Vec3::splat(0.5)), 0.0);
+        assert!((b.distance(Vec3::new(3.0, 0.5, 0.5)) - 2.0).abs() < 1e-6);
+    }
+}

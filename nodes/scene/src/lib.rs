@@ -1,0 +1,112 @@
+//! Procedural indoor scenes for the radar and camera simulators.
+//!
+//! A *building seed* determines a building: a corridor with rooms on both sides, doorways,
+//! furniture, a staircase and people walking, plus the path the sensor rig walks. Training
+//! and test splits use disjoint seeds, so test buildings are never seen in training.
+//! [`Building::snapshot`] gives the scene at one frame: the same (seed, frame) always gives
+//! the same snapshot, in any process.
+//!
+//! Frames: the world has z up. The sensor frame has x right, y forward, z up; the radar and
+//! the camera share it (the camera is mounted with the radar).
+
+mod building;
+mod geometry;
+
+pub use building::{Building, BuildingParams};
+pub use geometry::{Aabb, Hit, Ray};
+pub use glam::Vec3;
+
+/// What a surface is made of, for both simulators.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    /// Linear RGB albedo in [0, 1].
+    pub albedo: [f32; 3],
+    /// Radar backscatter strength of a rough surface at normal incidence (σ⁰, linear).
+    pub diffuse: f32,
+    /// Mirror-like radar reflection at normal incidence; smooth walls are mostly specular,
+    /// so they return little energy when seen off-normal.
+    pub specular: f32,
+    /// Exponent of the specular lobe (cos^n of the incidence angle).
+    pub shininess: f32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Wall,
+    Floor,
+    Ceiling,
+    Furniture,
+    Stair,
+    Person,
+}
+
+/// One box in the scene, with the velocity it moves at (people).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Object {
+    pub aabb: Aabb,
+    pub kind: Kind,
+    pub material: Material,
+    pub velocity: Vec3,
+}
+
+/// Position and heading of the sensor rig.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub position: Vec3,
+    /// Heading in radians, counter-clockwise from the world x axis.
+    pub yaw: f32,
+    pub velocity: Vec3,
+}
+
+impl Pose {
+    /// Sensor-frame axes in world coordinates: (right, forward, up).
+    pub fn axes(&self) -> (Vec3, Vec3, Vec3) {
+        let (s, c) = self.yaw.sin_cos();
+        let forward = Vec3::new(c, s, 0.0);
+        let right = Vec3::new(s, -c, 0.0);
+        (right, forward, Vec3::Z)
+    }
+
+    /// A sensor-frame direction in world coordinates.
+    pub fn to_world(&self, d: Vec3) -> Vec3 {
+        let (r, f, u) = self.axes();
+        r * d.x + f * d.y + u * d.z
+    }
+
+    /// A world direction in sensor coordinates.
+    pub fn to_sensor(&self, d: Vec3) -> Vec3 {
+        let (r, f, u) = self.axes();
+        Vec3::new(d.dot(r), d.dot(f), d.dot(u))
+    }
+}
+
+/// The scene at one instant, as seen from the rig.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub building: u64,
+    pub frame: u64,
+    pub time_s: f64,
+    pub pose: Pose,
+    /// Objects near the rig (farther ones cannot be seen within `horizon`).
+    pub objects: Vec<Object>,
+    pub horizon: f32,
+}
+
+impl Snapshot {
+    /// The nearest hit of a world-space ray within `max_t`.
+    pub fn cast(&self, ray: &Ray, max_t: f32) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let mut limit = max_t;
+        for (i, o) in self.objects.iter().enumerate() {
+            if let Some((t, normal)) = o.aabb.intersect(ray, limit) {
+                limit = t;
+                best = Some(Hit {
+                    t,
+                    normal,
+                    object: i as u32,
+                });
+            }
+        }
+        best
+    }
+}
