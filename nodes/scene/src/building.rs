@@ -433,14 +433,7 @@ impl Building {
                 });
             }
         }
-        Snapshot {
-            building: self.seed,
-            frame,
-            time_s,
-            pose,
-            objects,
-            horizon,
-        }
+        Snapshot::new(self.seed, frame, time_s, pose, objects, horizon)
     }
 }
 

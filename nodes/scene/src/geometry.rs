@@ -64,6 +64,15 @@ impl Aabb {
         (self.min - p).max(p - self.max).max(Vec3::ZERO).length()
     }
 
+    /// Whether the ray passes through the box (from inside too) before `max_t`.
+    pub fn overlaps_ray(&self, ray: &Ray, max_t: f32) -> bool {
+        let t1 = (self.min - ray.origin) * ray.inv;
+        let t2 = (self.max - ray.origin) * ray.inv;
+        let enter = t1.min(t2).max_element().max(0.0);
+        let exit = t1.max(t2).min_element().min(max_t);
+        enter <= exit
+    }
+
     /// Slab test: entry distance in (0, max_t) and the normal of the face entered.
     /// Rays starting inside a box do not hit it (the rig never stands inside geometry).
     pub fn intersect(&self, ray: &Ray, max_t: f32) -> Option<(f32, Vec3)> {

@@ -10,9 +10,11 @@
 //! the camera share it (the camera is mounted with the radar).
 
 mod building;
+mod bvh;
 mod geometry;
 
 pub use building::{Building, BuildingParams};
+pub use bvh::Bvh;
 pub use geometry::{Aabb, Hit, Ray};
 pub use glam::Vec3;
 
@@ -90,23 +92,37 @@ pub struct Snapshot {
     /// Objects near the rig (farther ones cannot be seen within `horizon`).
     pub objects: Vec<Object>,
     pub horizon: f32,
+    boxes: Vec<Aabb>,
+    bvh: Bvh,
 }
 
 impl Snapshot {
+    pub fn new(
+        building: u64,
+        frame: u64,
+        time_s: f64,
+        pose: Pose,
+        objects: Vec<Object>,
+        horizon: f32,
+    ) -> Snapshot {
+        let boxes: Vec<Aabb> = objects.iter().map(|o| o.aabb).collect();
+        let bvh = Bvh::build(&boxes);
+        Snapshot {
+            building,
+            frame,
+            time_s,
+            pose,
+            objects,
+            horizon,
+            boxes,
+            bvh,
+        }
+    }
+
     /// The nearest hit of a world-space ray within `max_t`.
     pub fn cast(&self, ray: &Ray, max_t: f32) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut limit = max_t;
-        for (i, o) in self.objects.iter().enumerate() {
-            if let Some((t, normal)) = o.aabb.intersect(ray, limit) {
-                limit = t;
-                best = Some(Hit {
-                    t,
-                    normal,
-                    object: i as u32,
-                });
-            }
-        }
-        best
+        self.bvh
+            .cast(&self.boxes, ray, max_t)
+            .map(|(t, normal, object)| Hit { t, normal, object })
     }
 }

@@ -1,0 +1,147 @@
+//! A bounding-volume hierarchy over a snapshot's boxes, so a ray tests a handful of boxes
+//! instead of all of them. Built per snapshot (a few hundred boxes: microseconds).
+//! Written here rather than taken from a crate because the scene is only axis-aligned
+//! boxes and the crates that do this (bvh, parry3d) bring a whole linear-algebra stack.
+
+use crate::geometry::{Aabb, Ray};
+use glam::Vec3;
+
+#[derive(Debug, Clone)]
+enum Node {
+    Leaf { start: u32, len: u32 },
+    Inner { left: u32, right: u32 },
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Bvh {
+    bounds: Vec<Aabb>,
+    nodes: Vec<Node>,
+    /// Box indices, grouped so that each leaf owns a contiguous run.
+    order: Vec<u32>,
+}
+
+const LEAF: usize = 4;
+
+impl Bvh {
+    pub fn build(boxes: &[Aabb]) -> Bvh {
+        let mut bvh = Bvh {
+            bounds: vec![],
+            nodes: vec![],
+            order: (0..boxes.len() as u32).collect(),
+        };
+        if !boxes.is_empty() {
+            bvh.split(boxes, 0, boxes.len());
+        }
+        bvh
+    }
+
+    fn split(&mut self, boxes: &[Aabb], start: usize, end: usize) -> u32 {
+        let items = &mut self.order[start..end];
+        let bound = items.iter().fold(boxes[items[0] as usize], |b, &i| {
+            union(b, boxes[i as usize])
+        });
+        let id = self.nodes.len() as u32;
+        self.bounds.push(bound);
+        if end - start <= LEAF {
+            self.nodes.push(Node::Leaf {
+                start: start as u32,
+                len: (end - start) as u32,
+            });
+            return id;
+        }
+        // Median split along the longest axis of the centres.
+        let extent = bound.max - bound.min;
+        let axis = if extent.x >= extent.y && extent.x >= extent.z {
+            0
+        } else if extent.y >= extent.z {
+            1
+        } else {
+            2
+        };
+        items.sort_by(|&a, &b| {
+            boxes[a as usize].center()[axis].total_cmp(&boxes[b as usize].center()[axis])
+        });
+        let mid = start + (end - start) / 2;
+        self.nodes.push(Node::Leaf { start: 0, len: 0 }); // placeholder, replaced below
+        let left = self.split(boxes, start, mid);
+        let right = self.split(boxes, mid, end);
+        self.nodes[id as usize] = Node::Inner { left, right };
+        id
+    }
+
+    /// Nearest hit within `max_t`: (distance, normal, box index).
+    pub fn cast(&self, boxes: &[Aabb], ray: &Ray, max_t: f32) -> Option<(f32, Vec3, u32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best = None;
+        let mut limit = max_t;
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let n = stack[top] as usize;
+            if !self.bounds[n].overlaps_ray(ray, limit) {
+                continue;
+            }
+            match self.nodes[n] {
+                Node::Leaf { start, len } => {
+                    for &i in &self.order[start as usize..(start + len) as usize] {
+                        if let Some((t, normal)) = boxes[i as usize].intersect(ray, limit) {
+                            limit = t;
+                            best = Some((t, normal, i));
+                        }
+                    }
+                }
+                Node::Inner { left, right } => {
+                    stack[top] = left;
+                    stack[top + 1] = right;
+                    top += 2;
+                }
+            }
+        }
+        best
+    }
+}
+
+fn union(a: Aabb, b: Aabb) -> Aabb {
+    Aabb {
+        min: a.min.min(b.min),
+        max: a.max.max(b.max),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bvh_finds_the_same_nearest_hit_as_brute_force() {
+        let boxes: Vec<Aabb> = (0..200)
+            .map(|i| {
+                let f = i as f32;
+                let c = Vec3::new(
+                    (f * 1.7).sin() * 8.0,
+                    (f * 2.3).cos() * 8.0,
+                    (f * 0.7).sin() * 2.0,
+                );
+                Aabb::new(c, c + Vec3::new(0.3 + (f * 0.1).sin().abs(), 0.4, 0.5))
+            })
+            .collect();
+        let bvh = Bvh::build(&boxes);
+        for k in 0..500 {
+            let a = k as f32 * 0.0123;
+            let ray = Ray::new(
+                Vec3::ZERO,
+                Vec3::new(a.cos(), a.sin(), (a * 3.0).sin() * 0.3),
+            );
+            let brute = boxes
+                .iter()
+                .enumerate()
+                .filter_map(|(i, b)| b.intersect(&ray, 100.0).map(|(t, _)| (t, i as u32)))
+                .min_by(|x, y| x.0.total_cmp(&y.0));
+            let fast = bvh.cast(&boxes, &ray, 100.0).map(|(t, _, i)| (t, i));
+            assert_eq!(brute, fast, "ray {k}");
+        }
+    }
+}
