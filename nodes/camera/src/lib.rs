@@ -204,9 +204,9 @@ impl Camera {
                     t_sum += t as f64;
                     t_n += 1;
                 }
-                for c in 0..3 {
-                    out.clear[i * 3 + c] = to_srgb(colour[c]);
-                    out.rgb[i * 3 + c] = to_srgb(colour[c] * t + smoke.airlight[c] * (1.0 - t));
+                for (c, (&j, &a)) in colour.iter().zip(&smoke.airlight).enumerate() {
+                    out.clear[i * 3 + c] = to_srgb(j);
+                    out.rgb[i * 3 + c] = to_srgb(j * t + a * (1.0 - t));
                 }
             }
         }
@@ -384,7 +384,7 @@ mod tests {
         let betas: Vec<f32> = (0..3000)
             .map(|f| Smoke::for_frame(11, f as f64 / 10.0, 0.32).beta)
             .collect();
-        assert!(betas.iter().any(|b| *b == 0.0));
+        assert!(betas.contains(&0.0));
         assert!(betas.iter().any(|b| *b > 0.26));
     }
 }
