@@ -59,6 +59,11 @@ pub mod env {
 }
 
 const STATS_INTERVAL: Duration = Duration::from_millis(200);
+/// How long a finished producer waits for its consumers to acknowledge end-of-stream.
+const EOS_ACK_TIMEOUT: Duration = Duration::from_secs(3);
+/// How long a node stays after its last statistics record, so the supervisor (polling
+/// every 20 ms) has connected to it before the publisher goes away.
+const STATS_LINGER: Duration = Duration::from_millis(60);
 /// How long a producer waits for its consumers before the first frame.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -198,6 +203,7 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
         Err(e) => {
             tracing::error!("{e}");
             ctx.shared.publish();
+            std::thread::sleep(STATS_LINGER);
             ExitCode::FAILURE
         }
     }
@@ -468,17 +474,24 @@ impl NodeContext {
                 .output(src, out)
                 .cloned()
                 .ok_or_else(|| Error::Port(format!("{src}/{out} is not declared")))?;
+            let index = self
+                .graph
+                .consumers(src, out)
+                .iter()
+                .position(|c| c.node.id.get_ref() == self.id() && c.input == name);
             let ConsumerPort {
                 subscriber,
                 listener,
+                ack,
                 ..
-            } = ConsumerPort::open(&self.iox, config.clone(), table.queue)?;
+            } = ConsumerPort::open(&self.iox, config.clone(), table.queue, index)?;
             listeners.push(listener);
             ports.push(InputPort {
                 name: name.clone(),
                 table: table.clone(),
                 upstream,
                 subscriber,
+                ack,
                 last: None,
                 rejected_logged: false,
             });
@@ -538,6 +551,7 @@ impl NodeContext {
         }
         self.shared.stats.borrow_mut().finished = 1;
         self.shared.publish();
+        std::thread::sleep(STATS_LINGER);
     }
 }
 
@@ -653,7 +667,38 @@ impl Output {
         }
         let mut header = TensorHeader::new(o.spec.dtype, &[0]).expect("rank 1");
         header.flags = flags::END_OF_STREAM;
-        self.send(header, 0, |_| {})
+        self.send(header, 0, |_| {})?;
+        self.wait_for_acks();
+        Ok(())
+    }
+
+    /// Stay until every graph consumer has acknowledged end-of-stream: iceoryx2 discards
+    /// a departed publisher's samples that a subscriber has not connected to yet, so a
+    /// producer that exits at once can lose its last frames. Not when stopping: then the
+    /// consumers are going away too.
+    fn wait_for_acks(&self) {
+        let o = &*self.inner;
+        let want = o.port.config.consumers;
+        let mut seen = vec![false; want];
+        let deadline = Instant::now() + EOS_ACK_TIMEOUT;
+        while seen.iter().any(|s| !s) && !stop_requested() {
+            let _ = o.port.acks.try_wait(|event| {
+                if let Some(i) = event.id.as_value().checked_sub(1)
+                    && i < want
+                {
+                    seen[i] = true;
+                }
+            });
+            if Instant::now() > deadline {
+                tracing::warn!(
+                    "output {:?}: {} of {want} consumers acknowledged end-of-stream within {EOS_ACK_TIMEOUT:?}",
+                    o.name,
+                    seen.iter().filter(|s| **s).count()
+                );
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 
     fn check_dtype(&self, d: DType) -> Result<()> {
@@ -754,6 +799,8 @@ struct InputPort {
     table: InputTable,
     upstream: OutputSpec,
     subscriber: transport::TensorSubscriber,
+    /// How this input acknowledges end-of-stream to its producer.
+    ack: Option<(iceoryx2::port::notifier::Notifier<Ipc>, EventId)>,
     /// (epoch, seq) of the last sample, to count samples lost in the ring.
     last: Option<(u32, u64)>,
     rejected_logged: bool,
@@ -868,6 +915,14 @@ impl Inputs {
                 port.last = Some((h.epoch, h.seq));
                 if h.is_end_of_stream() {
                     self.aligner.end(i);
+                    if let Some((notifier, id)) = &port.ack
+                        && let Err(e) = notifier.notify_with_custom_event_id(*id)
+                    {
+                        tracing::warn!(
+                            "input {:?}: cannot acknowledge end-of-stream: {e:?}",
+                            port.name
+                        );
+                    }
                     continue;
                 }
                 match validate(&port.upstream, &sample) {

@@ -125,20 +125,27 @@ impl EdgeConfig {
             .map_err(|e| Error::transport(format!("cannot open service {:?}", self.service), e))
     }
 
+    /// The output's event service: the producer notifies new data; each graph consumer
+    /// notifies its end-of-stream acknowledgement (event id 1 + its index) back.
     fn open_event(
         &self,
         node: &iceoryx2::node::Node<Ipc>,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
         node.service_builder(&service_name(&self.service)?)
             .event()
-            .max_listeners(self.max_subscribers)
-            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(self.max_subscribers + MAX_PUBLISHERS)
+            .max_notifiers(MAX_PUBLISHERS + self.max_subscribers)
             .max_nodes(self.max_nodes)
             .open_or_create()
             .map_err(|e| {
                 Error::transport(format!("cannot open event service {:?}", self.service), e)
             })
     }
+}
+
+/// Event id a consumer acknowledges end-of-stream with (0 is the data notification).
+pub fn ack_event(consumer_index: usize) -> EventId {
+    EventId::new(1 + consumer_index)
 }
 
 /// Producer side of an output.
@@ -148,6 +155,8 @@ pub struct ProducerPort {
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], TensorHeader>,
     pub publisher: TensorPublisher,
     pub notifier: Notifier<Ipc>,
+    /// Receives the consumers' end-of-stream acknowledgements.
+    pub acks: Listener<Ipc>,
 }
 
 impl ProducerPort {
@@ -189,11 +198,15 @@ impl ProducerPort {
         let notifier = event.notifier_builder().create().map_err(|e| {
             Error::transport(format!("cannot create notifier on {:?}", config.service), e)
         })?;
+        let acks = event.listener_builder().create().map_err(|e| {
+            Error::transport(format!("cannot create listener on {:?}", config.service), e)
+        })?;
         Ok(ProducerPort {
             config,
             service,
             publisher,
             notifier,
+            acks,
         })
     }
 
@@ -208,13 +221,18 @@ pub struct ConsumerPort {
     pub config: EdgeConfig,
     pub subscriber: TensorSubscriber,
     pub listener: Listener<Ipc>,
+    /// For graph consumers: how to acknowledge end-of-stream to the producer.
+    pub ack: Option<(Notifier<Ipc>, EventId)>,
 }
 
 impl ConsumerPort {
+    /// `consumer_index` is this input's place among the output's graph consumers (`None`
+    /// for taps such as monitors, which the producer does not wait for).
     pub fn open(
         node: &iceoryx2::node::Node<Ipc>,
         config: EdgeConfig,
         queue: usize,
+        consumer_index: Option<usize>,
     ) -> Result<ConsumerPort> {
         let service = config.open_data(node)?;
         let event = config.open_event(node)?;
@@ -231,10 +249,20 @@ impl ConsumerPort {
         let listener = event.listener_builder().create().map_err(|e| {
             Error::transport(format!("cannot create listener on {:?}", config.service), e)
         })?;
+        let ack = match consumer_index {
+            Some(i) => {
+                let notifier = event.notifier_builder().create().map_err(|e| {
+                    Error::transport(format!("cannot create notifier on {:?}", config.service), e)
+                })?;
+                Some((notifier, ack_event(i)))
+            }
+            None => None,
+        };
         Ok(ConsumerPort {
             config,
             subscriber,
             listener,
+            ack,
         })
     }
 }

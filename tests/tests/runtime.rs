@@ -60,7 +60,13 @@ inputs = { x = { from = "b/out", queue = 2 } }
     assert!(status.success(), "run failed: {}", log(&s));
     let report = s.json("report.json");
     let x = &report["inputs"]["x"];
-    assert_eq!(u(&x["frames"]), 1000, "{report}");
+    assert_eq!(
+        u(&x["frames"]),
+        1000,
+        "{report}\n{}\n{}",
+        s.json("summary.json"),
+        log(&s)
+    );
     assert_eq!((u(&x["first_frame"]), u(&x["last_frame"])), (0, 999));
     assert_eq!(
         u(&x["gaps"]) + u(&x["repeats"]) + u(&x["corrupt"]),
@@ -170,7 +176,7 @@ inputs = { x = { from = "pass/out", overflow = "latest" } }
     let tap_node = transport::create_iox_node(&format!("tap-{}", s.name)).expect("tap node");
     let tap = |n: &str, o: &str| {
         let cfg = EdgeConfig::for_output(&graph, n, o).unwrap();
-        ConsumerPort::open(&tap_node, cfg, 4).expect("tap")
+        ConsumerPort::open(&tap_node, cfg, 4, None).expect("tap")
     };
     let src_tap = tap("src", "tensor");
     let pass_tap = tap("pass", "out");
@@ -541,4 +547,28 @@ fn ipc_bench_measures_all_three_transports() {
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("sdk/raw p50"), "{stdout}");
+}
+
+#[test]
+fn the_default_graph_runs_the_front_end_without_loss() {
+    let _serial = serial();
+    let s = Scratch::new("default");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let text = std::fs::read_to_string(root.join("graph.toml")).unwrap();
+    assert!(text.contains("name = \"default\""));
+    let graph = s.graph(&text.replace("name = \"default\"", "name = \"{name}\""));
+    let mut run = start_run(&s, &graph, &["--frames", "20"]);
+    assert!(
+        wait_for(&mut run, Duration::from_secs(60)).success(),
+        "{}",
+        log(&s)
+    );
+    let summary = s.json("summary.json");
+    assert_eq!(summary["outcome"], "completed", "{summary}");
+    for id in ["radar", "camera", "fft", "cfar", "sink"] {
+        assert_eq!(u(&node(&summary, id)["frames"]), 20, "{id}: {summary}");
+        assert_eq!(u(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
+    }
 }

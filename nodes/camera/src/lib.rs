@@ -9,6 +9,8 @@
 //! - An IR particle-sensor reading stands in for the paper's MAX30105: light smoke below
 //!   2000, medium up to 4000, heavy above.
 
+pub mod replay;
+
 use gradeflow_scene::{Building, Ray, Snapshot, Vec3};
 use noise::{NoiseFn, Perlin};
 

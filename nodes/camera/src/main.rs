@@ -1,11 +1,15 @@
 //! `gradeflow-camera`: the camera source. `sim` renders the radar's scene (same building,
-//! same frame id) through a pinhole camera mounted with the radar, with smoke.
+//! same frame id) through a pinhole camera mounted with the radar, with smoke. `replay`
+//! plays an image sequence matched to a recorded radar session: each radar frame takes the
+//! nearest image within `tolerance_ms` (50, as in the paper) and keeps the radar frame's id;
+//! radar frames without one get no image (counted and logged). Replay publishes `rgb` only.
 //!
 //! Outputs, all carrying the frame id of the radar frame they match:
 //! `rgb` u8 [H, W, 3] through smoke; `clear` u8 [H, W, 3] without; `depth` f32 [H, W]
 //! metres (NaN = invalid); `intrinsics` f32 [4] = fx, fy, cx, cy; `smoke` f32 [3] =
 //! IR particle reading, mean extinction β (1/m), mean transmission.
 
+use gradeflow_camera::replay::{ImageSequence, read_timestamps};
 use gradeflow_camera::{Camera, Intrinsics, Smoke};
 use gradeflow_core::prelude::*;
 use gradeflow_scene::Building;
@@ -56,6 +60,31 @@ fn main() -> ExitCode {
             .default(0.32)
             .help("peak smoke extinction in 1/m; 0 = never smoky"),
     )
+    .param(
+        ParamContract::path("path")
+            .default("")
+            .help("replay: directory of PNG/JPEG images with a `ts` file"),
+    )
+    .param(
+        ParamContract::path("radar_ts")
+            .default("")
+            .help("replay: the radar session's `ts` file the images are matched to"),
+    )
+    .param(
+        ParamContract::float("tolerance_ms")
+            .default(50.0)
+            .help("replay: largest radar–image time difference"),
+    )
+    .param(
+        ParamContract::float("speed")
+            .default(1.0)
+            .help("replay: 1 = recorded speed, 0 = as fast as possible"),
+    )
+    .param(
+        ParamContract::bool("loop")
+            .default(false)
+            .help("replay: start over at the end"),
+    )
     .output(PortContract::new("rgb").dtype(DType::U8).shape(hw(3)))
     .output(
         PortContract::new("clear")
@@ -66,58 +95,154 @@ fn main() -> ExitCode {
     .output(
         PortContract::new("depth")
             .dtype(DType::F32)
-            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
+            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())])
+            .optional(),
     )
     .output(
         PortContract::new("intrinsics")
             .dtype(DType::F32)
-            .shape(vec![Dim::Fixed(4)]),
+            .shape(vec![Dim::Fixed(4)])
+            .optional(),
     )
     .output(
         PortContract::new("smoke")
             .dtype(DType::F32)
-            .shape(vec![Dim::Fixed(3)]),
+            .shape(vec![Dim::Fixed(3)])
+            .optional(),
     );
     run_node(contract, |ctx| {
         let mode: String = ctx.param("mode")?;
-        if mode != "sim" {
-            return Err(Error::Param {
+        match mode.as_str() {
+            "sim" => run_sim(ctx),
+            "replay" => run_replay(ctx),
+            other => Err(Error::Param {
                 name: "mode".into(),
-                message: format!("unknown mode {mode:?} (supported: sim)"),
-            });
+                message: format!("unknown mode {other:?} (sim, replay)"),
+            }),
         }
-        let (w, h): (usize, usize) = (ctx.param("width")?, ctx.param("height")?);
-        let k = Intrinsics::with_hfov(w, h, ctx.param("hfov_deg")?);
-        let camera = Camera::new(k, ctx.param("max_depth")?);
-        let building = Building::generate(ctx.param("building")?);
-        let (fps, max_beta): (f64, f32) = (ctx.param("scene_fps")?, ctx.param("max_beta")?);
-        let rgb = ctx.output("rgb")?;
-        let depth = ctx.output("depth")?;
-        let intrinsics = ctx.output("intrinsics")?;
-        let smoke_out = ctx.output("smoke")?;
-        let clear = ctx
-            .spec()
-            .outputs
-            .contains_key("clear")
-            .then(|| ctx.output("clear"))
-            .transpose()?;
-        let (hu, wu) = (h as u64, w as u64);
-        let mut pacer = ctx.pacer(ctx.param("rate_hz")?);
-        while let Some(mut meta) = ctx.next_frame(&mut pacer) {
-            let scene = building.snapshot(meta.frame_id, fps, camera.max_depth + 1.0);
-            let smoke = Smoke::for_frame(building.seed, scene.time_s, max_beta);
-            let r = camera.render(&scene, &smoke);
-            if smoke.beta > 0.0 {
-                meta.flags |= flags::DEGRADED;
-            }
-            rgb.publish_slice(meta, &[hu, wu, 3], &r.rgb)?;
-            if let Some(c) = &clear {
-                c.publish_slice(meta, &[hu, wu, 3], &r.clear)?;
-            }
-            depth.publish_slice(meta, &[hu, wu], &r.depth)?;
-            intrinsics.publish_slice(meta, &[4], &k.as_array())?;
-            smoke_out.publish_slice(meta, &[3], &[r.ir, smoke.beta, r.mean_transmission])?;
-        }
-        Ok(())
     })
+}
+
+fn run_sim(ctx: &mut NodeContext) -> Result<()> {
+    let (w, h): (usize, usize) = (ctx.param("width")?, ctx.param("height")?);
+    let k = Intrinsics::with_hfov(w, h, ctx.param("hfov_deg")?);
+    let camera = Camera::new(k, ctx.param("max_depth")?);
+    let building = Building::generate(ctx.param("building")?);
+    let (fps, max_beta): (f64, f32) = (ctx.param("scene_fps")?, ctx.param("max_beta")?);
+    let rgb = ctx.output("rgb")?;
+    let optional = |name: &str| {
+        ctx.spec()
+            .outputs
+            .contains_key(name)
+            .then(|| ctx.output(name))
+            .transpose()
+    };
+    let depth = optional("depth")?;
+    let intrinsics = optional("intrinsics")?;
+    let smoke_out = optional("smoke")?;
+    let clear = optional("clear")?;
+    let (hu, wu) = (h as u64, w as u64);
+    let mut pacer = ctx.pacer(ctx.param("rate_hz")?);
+    while let Some(mut meta) = ctx.next_frame(&mut pacer) {
+        let scene = building.snapshot(meta.frame_id, fps, camera.max_depth + 1.0);
+        let smoke = Smoke::for_frame(building.seed, scene.time_s, max_beta);
+        let r = camera.render(&scene, &smoke);
+        if smoke.beta > 0.0 {
+            meta.flags |= flags::DEGRADED;
+        }
+        rgb.publish_slice(meta, &[hu, wu, 3], &r.rgb)?;
+        if let Some(o) = &clear {
+            o.publish_slice(meta, &[hu, wu, 3], &r.clear)?;
+        }
+        if let Some(o) = &depth {
+            o.publish_slice(meta, &[hu, wu], &r.depth)?;
+        }
+        if let Some(o) = &intrinsics {
+            o.publish_slice(meta, &[4], &k.as_array())?;
+        }
+        if let Some(o) = &smoke_out {
+            o.publish_slice(meta, &[3], &[r.ir, smoke.beta, r.mean_transmission])?;
+        }
+    }
+    Ok(())
+}
+
+fn run_replay(ctx: &mut NodeContext) -> Result<()> {
+    let param_err = |name: &str, message: String| Error::Param {
+        name: name.into(),
+        message,
+    };
+    for extra in ["clear", "depth", "intrinsics", "smoke"] {
+        if ctx.spec().outputs.contains_key(extra) {
+            return Err(param_err(
+                "mode",
+                format!("replay provides only `rgb`; remove output {extra:?}"),
+            ));
+        }
+    }
+    let path: String = ctx.param("path")?;
+    let radar_ts: String = ctx.param("radar_ts")?;
+    if path.is_empty() || radar_ts.is_empty() {
+        return Err(param_err(
+            "path",
+            "replay needs `path` (images) and `radar_ts` (the radar session's ts)".into(),
+        ));
+    }
+    let dir = ctx.graph().dir().to_path_buf();
+    let seq =
+        ImageSequence::open(&dir.join(&path)).map_err(|e| param_err("path", e.to_string()))?;
+    let radar =
+        read_timestamps(&dir.join(&radar_ts)).map_err(|e| param_err("radar_ts", e.to_string()))?;
+    if radar.is_empty() {
+        return Err(param_err("radar_ts", "no radar timestamps".into()));
+    }
+    let (w, h): (u32, u32) = (ctx.param("width")?, ctx.param("height")?);
+    let tolerance = ctx.param::<f64>("tolerance_ms")? / 1e3;
+    let speed: f64 = ctx.param("speed")?;
+    let looping: bool = ctx.param("loop")?;
+    let rgb = ctx.output("rgb")?;
+    let span = radar[radar.len() - 1] - radar[0] + 0.05;
+    let started = std::time::Instant::now();
+    let limit = ctx.frame_limit();
+    let (mut frame_id, mut unmatched, mut pass) = (0u64, 0u64, 0u64);
+    'passes: loop {
+        for &t in &radar {
+            if limit.is_some_and(|m| frame_id >= m) || !ctx.running() {
+                break 'passes;
+            }
+            if speed > 0.0 {
+                let due =
+                    std::time::Duration::from_secs_f64((pass as f64 * span + t - radar[0]) / speed);
+                if !ctx.sleep(due.saturating_sub(started.elapsed())) {
+                    break 'passes;
+                }
+            }
+            match seq.nearest(t, tolerance) {
+                Some(i) => {
+                    let pixels = seq
+                        .load(i, w, h)
+                        .map_err(|e| param_err("path", e.to_string()))?;
+                    rgb.publish_slice(
+                        FrameMeta::acquired_now(frame_id),
+                        &[h as u64, w as u64, 3],
+                        &pixels,
+                    )?;
+                }
+                None => {
+                    unmatched += 1;
+                    tracing::warn!(
+                        "radar frame {frame_id}: no image within {:.0} ms ({unmatched} so far)",
+                        tolerance * 1e3
+                    );
+                }
+            }
+            frame_id += 1;
+        }
+        if !looping {
+            break;
+        }
+        pass += 1;
+    }
+    tracing::info!("replayed {frame_id} radar frames, {unmatched} without an image");
+    Ok(())
 }

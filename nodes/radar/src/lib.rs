@@ -2,6 +2,8 @@
 //! behind the `gradeflow-radar` node's `sim` mode.
 
 pub mod config;
+pub mod dca1000;
+pub mod recording;
 pub mod sim;
 
 pub use config::FmcwConfig;

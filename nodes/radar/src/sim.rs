@@ -301,3 +301,19 @@ fn quantize(out: &mut [c32], noise: f64, seed: u64) -> FrameReport {
     }
     report
 }
+
+/// The int16 words a DCA1000 would deliver for `frame`: its lanes carry, per pair of
+/// complex samples, Q0 Q1 I0 I1 (the inverse of `gradeflow_fft::iq_from_iiqq`).
+pub fn to_iiqq(frame: &[c32], out: &mut [i16]) {
+    assert_eq!(
+        out.len(),
+        frame.len() * 2,
+        "two int16 words per complex sample"
+    );
+    for (pair, words) in frame.chunks_exact(2).zip(out.chunks_exact_mut(4)) {
+        words[0] = pair[0].im as i16;
+        words[1] = pair[1].im as i16;
+        words[2] = pair[0].re as i16;
+        words[3] = pair[1].re as i16;
+    }
+}

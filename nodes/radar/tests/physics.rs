@@ -213,3 +213,12 @@ fn frames_are_deterministic_and_noise_depends_on_the_seed() {
         "values are int16 counts"
     );
 }
+
+#[test]
+fn iiqq_words_round_trip_through_the_dca1000_layout() {
+    let f = frame(&[target(2.0, 0.1, 5.0)]);
+    let mut words = vec![0i16; f.len() * 2];
+    gradeflow_radar::sim::to_iiqq(&f, &mut words);
+    let back = gradeflow_fft::iq_from_iiqq(&words).unwrap();
+    assert_eq!(back, f);
+}

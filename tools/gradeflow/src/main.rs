@@ -1,6 +1,9 @@
 //! `gradeflow`: check, draw, run and benchmark dataflow graphs.
 
 mod bench;
+mod fake_dca1000;
+mod simulate;
+mod spectrum;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -51,6 +54,12 @@ enum Cmd {
         #[arg(long, default_value_t = 1500)]
         grace_ms: u64,
     },
+    /// Write a simulated dataset (radar, RGB with and without smoke, depth, smoke readings).
+    Simulate(simulate::SimulateArgs),
+    /// Convert a raw capture (.bin, red-rover directory, simulated radar.npy) to the fft node's spectrum.
+    Spectrum(spectrum::SpectrumArgs),
+    /// Stream simulated frames to a capture like a DCA1000 would, optionally with faults.
+    FakeDca1000(fake_dca1000::FakeArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -130,6 +139,9 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
                 }
             })
         }
+        Cmd::Simulate(args) => simulate::run(args),
+        Cmd::Spectrum(args) => spectrum::run(args),
+        Cmd::FakeDca1000(args) => fake_dca1000::run(args),
         Cmd::Bench { what } => bench::run(what),
         Cmd::BenchPeer(args) => bench::peer(args),
     }
