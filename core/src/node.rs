@@ -38,6 +38,7 @@ use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
 use crate::transport::{self, ConsumerPort, EdgeConfig, Ipc, ProducerPort};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -59,6 +60,8 @@ pub mod env {
 }
 
 const STATS_INTERVAL: Duration = Duration::from_millis(200);
+/// How often a new producer repeats its hello while consumers connect.
+const HELLO_INTERVAL: Duration = Duration::from_millis(5);
 /// How long a finished producer waits for its consumers to acknowledge end-of-stream.
 const EOS_ACK_TIMEOUT: Duration = Duration::from_secs(3);
 /// How long a node stays after its last statistics record, so the supervisor (polling
@@ -752,8 +755,10 @@ impl Output {
             return Ok(());
         }
         let want = o.port.config.consumers;
+        let mut seen = vec![false; want];
         let deadline = Instant::now() + CONNECT_TIMEOUT;
-        while o.port.subscriber_count() < want {
+        let mut last_hello: Option<Instant> = None;
+        while seen.iter().any(|s| !s) {
             if stop_requested() {
                 return Err(Error::Port("stopped while waiting for consumers".into()));
             }
@@ -761,10 +766,27 @@ impl Output {
                 tracing::warn!(
                     "output {:?}: {} of {want} consumers connected after {CONNECT_TIMEOUT:?}; sending anyway",
                     o.name,
-                    o.port.subscriber_count()
+                    seen.iter().filter(|s| **s).count()
                 );
                 break;
             }
+            if last_hello.is_none_or(|t| t.elapsed() > HELLO_INTERVAL) {
+                last_hello = Some(Instant::now());
+                o.port
+                    .notifier
+                    .notify_with_custom_event_id(transport::HELLO_EVENT)
+                    .map_err(|e| {
+                        Error::transport(format!("output {:?}: notify failed", o.name), e)
+                    })?;
+            }
+            let _ = o.port.acks.try_wait(|event| {
+                let first = transport::connected_event(0).as_value();
+                if let Some(i) = event.id.as_value().checked_sub(first)
+                    && i < want
+                {
+                    seen[i] = true;
+                }
+            });
             o.shared.maybe_publish();
             std::thread::sleep(Duration::from_millis(1));
         }
@@ -799,8 +821,8 @@ struct InputPort {
     table: InputTable,
     upstream: OutputSpec,
     subscriber: transport::TensorSubscriber,
-    /// How this input acknowledges end-of-stream to its producer.
-    ack: Option<(iceoryx2::port::notifier::Notifier<Ipc>, EventId)>,
+    /// How this input answers its producer (hello, end-of-stream), and its consumer index.
+    ack: Option<(iceoryx2::port::notifier::Notifier<Ipc>, usize)>,
     /// (epoch, seq) of the last sample, to count samples lost in the ring.
     last: Option<(u32, u64)>,
     rejected_logged: bool,
@@ -915,8 +937,9 @@ impl Inputs {
                 port.last = Some((h.epoch, h.seq));
                 if h.is_end_of_stream() {
                     self.aligner.end(i);
-                    if let Some((notifier, id)) = &port.ack
-                        && let Err(e) = notifier.notify_with_custom_event_id(*id)
+                    if let Some((notifier, index)) = &port.ack
+                        && let Err(e) =
+                            notifier.notify_with_custom_event_id(transport::ack_event(*index))
                     {
                         tracing::warn!(
                             "input {:?}: cannot acknowledge end-of-stream: {e:?}",
@@ -957,6 +980,7 @@ impl Inputs {
             .min(STATS_INTERVAL);
         if self.wake == WakeMode::Spin {
             let until = Instant::now() + timeout;
+            let mut last_poll = Instant::now();
             while Instant::now() < until {
                 if self
                     .ports
@@ -965,25 +989,53 @@ impl Inputs {
                 {
                     return Ok(());
                 }
+                // Producers' hellos are events; a spinning node looks at them every millisecond.
+                if last_poll.elapsed() > Duration::from_millis(1) {
+                    last_poll = Instant::now();
+                    self.answer_hellos();
+                }
                 std::hint::spin_loop();
             }
             return Ok(());
         }
         let result = self.waiter.with_dependent(|owner, _guards| {
-            let r = owner
+            owner
                 .waitset
-                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout);
-            for l in &owner.listeners {
-                let _ = l.try_wait(|_| {});
-            }
-            r
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
         });
+        self.answer_hellos();
         match result {
             Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => latch_stop(),
             Ok(_) => {}
             Err(e) => return Err(Error::transport("WaitSet wait failed", e)),
         }
         Ok(())
+    }
+
+    /// Drain the inputs' events; for a producer's hello, open this side of the connection
+    /// to it and answer that we are connected.
+    fn answer_hellos(&mut self) {
+        let owner = self.waiter.borrow_owner();
+        for (port, listener) in self.ports.iter().zip(&owner.listeners) {
+            let mut hello = false;
+            let _ = listener.try_wait(|e| hello |= e.id == transport::HELLO_EVENT);
+            if !hello {
+                continue;
+            }
+            if let Err(e) = port.subscriber.update_connections() {
+                tracing::warn!(
+                    "input {:?}: cannot connect to the producer: {e:?}",
+                    port.name
+                );
+                continue;
+            }
+            if let Some((notifier, index)) = &port.ack
+                && let Err(e) =
+                    notifier.notify_with_custom_event_id(transport::connected_event(*index))
+            {
+                tracing::warn!("input {:?}: cannot answer the producer: {e:?}", port.name);
+            }
+        }
     }
 }
 

@@ -74,6 +74,12 @@ impl EdgeConfig {
             .output(node, output)
             .ok_or_else(|| Error::Port(format!("node {node:?} has no output {output:?}")))?;
         let consumers = graph.consumers(node, output);
+        if consumers.len() > MAX_CONSUMERS {
+            return Err(Error::Port(format!(
+                "output {node}/{output} has {} consumers; at most {MAX_CONSUMERS} are supported",
+                consumers.len()
+            )));
+        }
         let lossless = consumers
             .iter()
             .filter(|c| c.spec.overflow == Overflow::Block)
@@ -143,9 +149,21 @@ impl EdgeConfig {
     }
 }
 
-/// Event id a consumer acknowledges end-of-stream with (0 is the data notification).
+/// Event ids on an output's event service. 0 announces data. A new producer repeats
+/// `HELLO_EVENT` until every graph consumer has answered `connected_event(i)`: iceoryx2
+/// silently drops samples for a subscriber whose side of the connection is not open yet
+/// once its queue is full, so frames must not flow before. Consumers acknowledge
+/// end-of-stream with `ack_event(i)`.
+pub const HELLO_EVENT: EventId = EventId::new(255);
+/// Graph consumers one output may have (event ids 1–127 and 128–254).
+pub const MAX_CONSUMERS: usize = 127;
+
 pub fn ack_event(consumer_index: usize) -> EventId {
     EventId::new(1 + consumer_index)
+}
+
+pub fn connected_event(consumer_index: usize) -> EventId {
+    EventId::new(1 + MAX_CONSUMERS + consumer_index)
 }
 
 /// Producer side of an output.
@@ -221,8 +239,8 @@ pub struct ConsumerPort {
     pub config: EdgeConfig,
     pub subscriber: TensorSubscriber,
     pub listener: Listener<Ipc>,
-    /// For graph consumers: how to acknowledge end-of-stream to the producer.
-    pub ack: Option<(Notifier<Ipc>, EventId)>,
+    /// For graph consumers: a notifier to answer the producer, and this consumer's index.
+    pub ack: Option<(Notifier<Ipc>, usize)>,
 }
 
 impl ConsumerPort {
@@ -254,7 +272,7 @@ impl ConsumerPort {
                 let notifier = event.notifier_builder().create().map_err(|e| {
                     Error::transport(format!("cannot create notifier on {:?}", config.service), e)
                 })?;
-                Some((notifier, ack_event(i)))
+                Some((notifier, i))
             }
             None => None,
         };

@@ -19,7 +19,7 @@ default the last one this process may use), and prints both with the ratio. Stag
   itself only offers through torch.
 - `from_int16`: the same from the raw int16 IIQQ frame (xwr's RSP converts it itself).
 
-The bar (issue 4): the node's median <= 2 ms on one core and >= 5x faster than xwr.
+The bar (issue 3): the node's median <= 2 ms on one core and >= 5x faster than xwr.
 """
 
 import argparse

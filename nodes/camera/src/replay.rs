@@ -5,8 +5,10 @@
 //! frame takes the nearest image within the tolerance (the paper's 50 ms); a radar frame
 //! without one gets no image, and is counted.
 
+pub use gradeflow_radar::recording::read_timestamps;
 use std::path::{Path, PathBuf};
 
+/// Errors name the file; timestamp files are read as the radar's recordings are.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
     #[error("{}: {source}", path.display())]
@@ -16,6 +18,8 @@ pub enum ReplayError {
     },
     #[error("{}: {message}", path.display())]
     Invalid { path: PathBuf, message: String },
+    #[error(transparent)]
+    Timestamps(#[from] gradeflow_radar::recording::RecordingError),
 }
 
 fn invalid(path: &Path, message: impl Into<String>) -> ReplayError {
@@ -23,34 +27,6 @@ fn invalid(path: &Path, message: impl Into<String>) -> ReplayError {
         path: path.to_path_buf(),
         message: message.into(),
     }
-}
-
-/// Read a red-rover style timestamp file (float64 little-endian epoch seconds).
-pub fn read_timestamps(path: &Path) -> Result<Vec<f64>, ReplayError> {
-    let bytes = std::fs::read(path).map_err(|source| ReplayError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    if bytes.len() % 8 != 0 {
-        return Err(invalid(
-            path,
-            format!(
-                "{} bytes is not a whole number of float64 timestamps",
-                bytes.len()
-            ),
-        ));
-    }
-    let ts: Vec<f64> = bytes
-        .chunks_exact(8)
-        .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
-        .collect();
-    if let Some(i) = ts.windows(2).position(|w| w[1] < w[0]) {
-        return Err(invalid(
-            path,
-            format!("timestamps go backwards at entry {}", i + 1),
-        ));
-    }
-    Ok(ts)
 }
 
 pub struct ImageSequence {
@@ -211,7 +187,7 @@ mod tests {
                 .err()
                 .unwrap()
                 .to_string()
-                .contains("backwards")
+                .contains("not increasing")
         );
         std::fs::write(
             d.path().join("ts"),

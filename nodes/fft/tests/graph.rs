@@ -5,65 +5,9 @@
 //! workspace must be built first: `cargo build --release --workspace` (the README's test
 //! command does).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicU32, Ordering};
-
-/// Graphs run one at a time: on a 2-core machine, two at once would only slow each other.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>/deps");
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the workspace first (cargo build --release --workspace)",
-        path.display()
-    );
-    path
-}
-
-/// A scratch directory with `graph.toml` (`{name}` → a graph name no other run uses, `{dir}`
-/// → the directory).
-fn scratch(graph: &str) -> (tempfile::TempDir, PathBuf) {
-    static N: AtomicU32 = AtomicU32::new(0);
-    let dir = tempfile::tempdir().expect("tempdir");
-    let name = format!(
-        "fft-{}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    );
-    let text = graph
-        .replace("{name}", &name)
-        .replace("{dir}", &dir.path().display().to_string());
-    let path = dir.path().join("graph.toml");
-    std::fs::write(&path, text).expect("write graph");
-    (dir, path)
-}
-
-fn run(graph: &Path, summary: &Path) -> Output {
-    Command::new(bin("gradeflow"))
-        .arg("run")
-        .arg(graph)
-        .args(["--frames", "20", "--status-every", "0", "--summary"])
-        .arg(summary)
-        .stdin(Stdio::null())
-        .output()
-        .expect("start gradeflow run")
-}
-
-fn log(out: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
+use gradeflow_tests::{Scratch, bin, log, serial, start_run, wait_for};
+use std::process::Command;
+use std::time::Duration;
 
 fn graph(fft_params: &str, spectrum_shape: &str) -> String {
     format!(
@@ -103,8 +47,9 @@ fn u(v: &serde_json::Value) -> u64 {
 
 #[test]
 fn synth_fft_sink_moves_20_frames_without_loss() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let (dir, path) = scratch(&graph(
+    let _serial = serial();
+    let s = Scratch::new("fft");
+    let path = s.graph(&graph(
         r#"magnitude = "sqrt", angle_window = true"#,
         r#"["D", 2, 8, "R", 2]"#,
     ));
@@ -113,24 +58,25 @@ fn synth_fft_sink_moves_20_frames_without_loss() {
         .arg(&path)
         .output()
         .expect("gradeflow check");
-    assert!(check.status.success(), "check failed: {}", log(&check));
-
-    let summary_path = dir.path().join("summary.json");
-    let out = run(&path, &summary_path);
-    assert!(out.status.success(), "run failed: {}", log(&out));
-    let read = |file: &str| -> serde_json::Value {
-        let text = std::fs::read_to_string(dir.path().join(file))
-            .unwrap_or_else(|e| panic!("{file}: {e}; log: {}", log(&out)));
-        serde_json::from_str(&text).expect("JSON")
-    };
-    let summary = read("summary.json");
+    assert!(
+        check.status.success(),
+        "check failed: {}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let mut run = start_run(&s, &path, &["--frames", "20"]);
+    assert!(
+        wait_for(&mut run, Duration::from_secs(30)).success(),
+        "run failed: {}",
+        log(&s)
+    );
+    let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
     for id in ["src", "fft", "sink"] {
         let node = &summary["nodes"][id];
         assert_eq!(u(&node["frames"]), 20, "{id}: {summary}");
         assert_eq!(u(&node["dropped"]), 0, "{id}: {summary}");
     }
-    let report = read("report.json");
+    let report = s.json("report.json");
     let spectrum = &report["inputs"]["spectrum"];
     assert_eq!(u(&spectrum["frames"]), 20, "{report}");
     assert_eq!(
@@ -146,12 +92,17 @@ fn synth_fft_sink_moves_20_frames_without_loss() {
 
 #[test]
 fn declared_output_that_params_contradict_is_a_clear_error() {
-    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _serial = serial();
     // Azimuth padded to 16, but the graph declares 8 azimuth bins.
-    let (dir, path) = scratch(&graph("azimuth_size = 16", "[64, 2, 8, 256, 2]"));
-    let out = run(&path, &dir.path().join("summary.json"));
-    assert!(!out.status.success(), "run should fail: {}", log(&out));
-    let text = log(&out);
+    let s = Scratch::new("fft-bad");
+    let path = s.graph(&graph("azimuth_size = 16", "[64, 2, 8, 256, 2]"));
+    let mut run = start_run(&s, &path, &["--frames", "20"]);
+    assert!(
+        !wait_for(&mut run, Duration::from_secs(30)).success(),
+        "run should fail: {}",
+        log(&s)
+    );
+    let text = log(&s);
     assert!(
         text.contains(r#"output "spectrum" is declared [64, 2, 8, 256, 2]"#)
             && text.contains("[64, 2, 16, 256, 2]"),

@@ -99,33 +99,11 @@ impl Recording {
                 "missing: a red-rover radar channel needs timestamps",
             ));
         }
-        let ts = read_all(&ts_path)?;
-        if ts.len() % 8 != 0 {
-            return Err(invalid(
-                &ts_path,
-                format!(
-                    "{} bytes is not a whole number of float64 timestamps",
-                    ts.len()
-                ),
-            ));
-        }
-        let ts: Vec<f64> = ts
-            .chunks_exact(8)
-            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
-            .collect();
+        let ts = read_timestamps(&ts_path)?;
         if ts.len() < rec.frames {
             return Err(invalid(
                 &ts_path,
                 format!("{} timestamps for {} frames", ts.len(), rec.frames),
-            ));
-        }
-        if let Some(i) = ts
-            .windows(2)
-            .position(|w| w[1].partial_cmp(&w[0]).is_none_or(|o| o.is_lt()) || !w[0].is_finite())
-        {
-            return Err(invalid(
-                &ts_path,
-                format!("timestamps are not increasing at frame {}", i + 1),
             ));
         }
         rec.timestamps = Some(ts[..rec.frames].to_vec());
@@ -197,6 +175,34 @@ impl Recording {
         }
         Ok(())
     }
+}
+
+/// A red-rover timestamp channel: float64 little-endian epoch seconds, non-decreasing.
+pub fn read_timestamps(path: &Path) -> Result<Vec<f64>, RecordingError> {
+    let bytes = read_all(path)?;
+    if bytes.len() % 8 != 0 {
+        return Err(invalid(
+            path,
+            format!(
+                "{} bytes is not a whole number of float64 timestamps",
+                bytes.len()
+            ),
+        ));
+    }
+    let ts: Vec<f64> = bytes
+        .chunks_exact(8)
+        .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .collect();
+    if let Some(i) = ts
+        .windows(2)
+        .position(|w| w[1].partial_cmp(&w[0]).is_none_or(|o| o.is_lt()) || !w[0].is_finite())
+    {
+        return Err(invalid(
+            path,
+            format!("timestamps are not increasing at entry {}", i + 1),
+        ));
+    }
+    Ok(ts)
 }
 
 fn read_all(path: &Path) -> Result<Vec<u8>, RecordingError> {
