@@ -412,6 +412,57 @@ impl NodeContext {
         Some(meta)
     }
 
+    /// A clock for replaying records stamped `times` (seconds) at `speed` × the recorded
+    /// rate (0: as fast as consumers take them), optionally looping with `period` between
+    /// passes.
+    pub fn replay_clock(
+        &self,
+        times: Vec<f64>,
+        period: f64,
+        speed: f64,
+        looping: bool,
+    ) -> ReplayClock {
+        ReplayClock {
+            times,
+            period,
+            speed,
+            looping,
+            started: Instant::now(),
+            pass_offset: 0.0,
+            index: 0,
+            frame: 0,
+        }
+    }
+
+    /// The next record to replay, `(frame id, index into the recording)`, when it is due;
+    /// `None` at the end, on a stop request or at the supervisor's frame limit. Frame ids
+    /// keep counting across passes.
+    pub fn next_record(&self, clock: &mut ReplayClock) -> Option<(u64, usize)> {
+        if clock.times.is_empty() || self.frame_limit.is_some_and(|n| clock.frame >= n) {
+            return None;
+        }
+        if clock.index == clock.times.len() {
+            if !clock.looping {
+                return None;
+            }
+            clock.pass_offset += clock.times[clock.times.len() - 1] - clock.times[0] + clock.period;
+            clock.index = 0;
+        }
+        if clock.speed > 0.0 {
+            let at = clock.pass_offset + clock.times[clock.index] - clock.times[0];
+            let due = Duration::from_secs_f64(at.max(0.0) / clock.speed);
+            if !self.sleep(due.saturating_sub(clock.started.elapsed())) {
+                return None;
+            }
+        } else if !self.running() {
+            return None;
+        }
+        let next = (clock.frame, clock.index);
+        clock.frame += 1;
+        clock.index += 1;
+        Some(next)
+    }
+
     pub fn output(&self, name: &str) -> Result<Output> {
         let spec = self
             .spec()
@@ -571,6 +622,21 @@ fn parse_env<T: std::str::FromStr>(name: &str) -> Result<Option<T>> {
 pub struct Pacer {
     period: Duration,
     next: Instant,
+    frame: u64,
+}
+
+/// Paces a recorded session (see [`NodeContext::replay_clock`]).
+pub struct ReplayClock {
+    /// Recorded times in seconds, non-decreasing, any origin.
+    times: Vec<f64>,
+    /// Gap between the last record of a pass and the first of the next.
+    period: f64,
+    speed: f64,
+    looping: bool,
+    started: Instant,
+    /// Recorded time at the start of the current pass, relative to the first record.
+    pass_offset: f64,
+    index: usize,
     frame: u64,
 }
 

@@ -198,51 +198,31 @@ fn run_replay(ctx: &mut NodeContext) -> Result<()> {
     }
     let (w, h): (u32, u32) = (ctx.param("width")?, ctx.param("height")?);
     let tolerance = ctx.param::<f64>("tolerance_ms")? / 1e3;
-    let speed: f64 = ctx.param("speed")?;
-    let looping: bool = ctx.param("loop")?;
     let rgb = ctx.output("rgb")?;
-    let span = radar[radar.len() - 1] - radar[0] + 0.05;
-    let started = std::time::Instant::now();
-    let limit = ctx.frame_limit();
-    let (mut frame_id, mut unmatched, mut pass) = (0u64, 0u64, 0u64);
-    'passes: loop {
-        for &t in &radar {
-            if limit.is_some_and(|m| frame_id >= m) || !ctx.running() {
-                break 'passes;
+    let mut clock = ctx.replay_clock(radar.clone(), 0.05, ctx.param("speed")?, ctx.param("loop")?);
+    let (mut replayed, mut unmatched) = (0u64, 0u64);
+    while let Some((id, i)) = ctx.next_record(&mut clock) {
+        replayed = id + 1;
+        match seq.nearest(radar[i], tolerance) {
+            Some(k) => {
+                let pixels = seq
+                    .load(k, w, h)
+                    .map_err(|e| param_err("path", e.to_string()))?;
+                rgb.publish_slice(
+                    FrameMeta::acquired_now(id),
+                    &[h as u64, w as u64, 3],
+                    &pixels,
+                )?;
             }
-            if speed > 0.0 {
-                let due =
-                    std::time::Duration::from_secs_f64((pass as f64 * span + t - radar[0]) / speed);
-                if !ctx.sleep(due.saturating_sub(started.elapsed())) {
-                    break 'passes;
-                }
+            None => {
+                unmatched += 1;
+                tracing::warn!(
+                    "radar frame {id}: no image within {:.0} ms ({unmatched} so far)",
+                    tolerance * 1e3
+                );
             }
-            match seq.nearest(t, tolerance) {
-                Some(i) => {
-                    let pixels = seq
-                        .load(i, w, h)
-                        .map_err(|e| param_err("path", e.to_string()))?;
-                    rgb.publish_slice(
-                        FrameMeta::acquired_now(frame_id),
-                        &[h as u64, w as u64, 3],
-                        &pixels,
-                    )?;
-                }
-                None => {
-                    unmatched += 1;
-                    tracing::warn!(
-                        "radar frame {frame_id}: no image within {:.0} ms ({unmatched} so far)",
-                        tolerance * 1e3
-                    );
-                }
-            }
-            frame_id += 1;
         }
-        if !looping {
-            break;
-        }
-        pass += 1;
     }
-    tracing::info!("replayed {frame_id} radar frames, {unmatched} without an image");
+    tracing::info!("replayed {replayed} radar frames, {unmatched} without an image");
     Ok(())
 }

@@ -182,55 +182,27 @@ fn run_replay(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
             ),
         });
     }
-    let speed: f64 = ctx.param("speed")?;
-    let looping: bool = ctx.param("loop")?;
     let period = 1.0 / ctx.param::<f64>("rate_hz")?.max(1e-3);
+    let times = rec
+        .timestamps
+        .clone()
+        .unwrap_or_else(|| (0..rec.frames).map(|i| i as f64 * period).collect());
+    let mut clock = ctx.replay_clock(times, period, ctx.param("speed")?, ctx.param("loop")?);
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
     let mut iiqq = vec![0i16; l * t * r * 2 * n];
-    let mut frame_id = 0u64;
-    let limit = ctx.frame_limit();
-    let started = Instant::now();
-    let mut elapsed_recorded = 0.0; // recorded time at the start of this pass, in s
-    'passes: loop {
-        let t0 = rec.timestamps.as_ref().map_or(0.0, |ts| ts[0]);
-        for i in 0..rec.frames {
-            if limit.is_some_and(|m| frame_id >= m) || !ctx.running() {
-                break 'passes;
-            }
-            let t_rec = rec
-                .timestamps
-                .as_ref()
-                .map_or(i as f64 * period, |ts| ts[i] - t0);
-            if speed > 0.0 {
-                let due = Duration::from_secs_f64((elapsed_recorded + t_rec) / speed);
-                if !ctx.sleep(due.saturating_sub(started.elapsed())) {
-                    break 'passes;
-                }
-            }
-            rec.read_frame(i, &mut iiqq).map_err(|e| Error::Param {
-                name: "path".into(),
-                message: e.to_string(),
-            })?;
-            let mut meta = FrameMeta::acquired_now(frame_id);
-            if rec.valid.as_ref().is_some_and(|v| !v[i]) {
-                meta.flags |= flags::INCOMPLETE;
-            }
-            out.publish_typed::<Complex32>(meta, &shape, |buf| {
-                iq_from_iiqq_into(&iiqq, buf).expect("buffer sized from the same shape");
-            })?;
-            frame_id += 1;
+    while let Some((frame_id, i)) = ctx.next_record(&mut clock) {
+        rec.read_frame(i, &mut iiqq).map_err(|e| Error::Param {
+            name: "path".into(),
+            message: e.to_string(),
+        })?;
+        let mut meta = FrameMeta::acquired_now(frame_id);
+        if rec.valid.as_ref().is_some_and(|v| !v[i]) {
+            meta.flags |= flags::INCOMPLETE;
         }
-        if !looping {
-            break;
-        }
-        let span = rec
-            .timestamps
-            .as_ref()
-            .map_or(rec.frames as f64 * period, |ts| {
-                ts[ts.len() - 1] - ts[0] + period
-            });
-        elapsed_recorded += span;
+        out.publish_typed::<Complex32>(meta, &shape, |buf| {
+            iq_from_iiqq_into(&iiqq, buf).expect("buffer sized from the same shape");
+        })?;
     }
     Ok(())
 }
