@@ -363,7 +363,10 @@ fn sdk_rx(a: &PeerArgs) -> Result<PeerResult> {
             break;
         }
     }
-    Ok(c.finish())
+    let result = c.finish();
+    // Read on to the sender's end of stream, which acknowledges it and lets the sender exit.
+    while inputs.recv()?.is_some() {}
+    Ok(result)
 }
 
 type RawService =
