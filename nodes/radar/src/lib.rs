@@ -1,6 +1,7 @@
 //! The radar front end: FMCW configuration, the IWR1843 virtual array, and the simulator
 //! behind the `gradeflow-radar` node's `sim` mode.
 
+pub mod cli;
 pub mod config;
 pub mod dca1000;
 pub mod recording;

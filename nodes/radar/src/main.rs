@@ -27,82 +27,91 @@ fn main() -> ExitCode {
         .iter()
         .map(|&d| Dim::Fixed(d as u64))
         .collect();
-    let contract = Contract::new(
-        "gradeflow-radar",
-        "IWR1843 raw frames: simulated, replayed or captured live (DCA1000)",
-    )
-    .param(
-        ParamContract::string("mode")
-            .default("sim")
-            .help("sim | replay | dca1000"),
-    )
-    .param(
-        ParamContract::float("rate_hz")
-            .default(10.0)
-            .help("sim, and replay of .bin files: frames per second"),
-    )
-    .param(
-        ParamContract::int("building")
-            .default(0)
-            .help("sim: building seed"),
-    )
-    .param(
-        ParamContract::float("scene_fps")
-            .default(10.0)
-            .help("sim: scene time per frame id"),
-    )
-    .param(
-        ParamContract::float("noise")
-            .default(SimParams::default().noise)
-            .help("sim: thermal noise per I/Q in ADC counts"),
-    )
-    .param(
-        ParamContract::path("path")
-            .default("")
-            .help("replay: red-rover radar directory or DCA1000 .bin"),
-    )
-    .param(
-        ParamContract::float("speed")
-            .default(1.0)
-            .help("replay: 1 = recorded speed, 0 = as fast as possible"),
-    )
-    .param(
-        ParamContract::bool("loop")
-            .default(false)
-            .help("replay: start over at the end"),
-    )
-    .param(
-        ParamContract::string("bind")
-            .default("192.168.33.30")
-            .help("dca1000: host address"),
-    )
-    .param(ParamContract::int("data_port").default(dca1000::DEFAULT_DATA_PORT as i64))
-    .param(
-        ParamContract::string("fpga")
-            .default("192.168.33.180")
-            .help("dca1000: card address"),
-    )
-    .param(
-        ParamContract::int("config_port")
-            .default(dca1000::DEFAULT_CONFIG_PORT as i64)
-            .help("dca1000: the card's config port"),
-    )
-    .param(
-        ParamContract::int("host_config_port")
-            .default(dca1000::DEFAULT_CONFIG_PORT as i64)
-            .help("dca1000: local port for config replies (0 = any)"),
-    )
-    .param(
-        ParamContract::bool("configure")
-            .default(true)
-            .help("dca1000: send the start-up command sequence"),
-    )
-    .param(
-        ParamContract::int("packet_delay_us")
-            .default(25)
-            .help("dca1000: delay between packets"),
-    )
-    .output(PortContract::new("raw").dtype(DType::C32).shape(shape));
+    let contract =
+        Contract::new(
+            "gradeflow-radar",
+            "IWR1843 raw frames: simulated, replayed or captured live (DCA1000)",
+        )
+        .param(
+            ParamContract::string("mode")
+                .default("sim")
+                .help("sim | replay | dca1000"),
+        )
+        .param(
+            ParamContract::float("rate_hz")
+                .default(10.0)
+                .help("sim, and replay of .bin files: frames per second"),
+        )
+        .param(
+            ParamContract::int("building")
+                .default(0)
+                .help("sim: building seed"),
+        )
+        .param(
+            ParamContract::float("scene_fps")
+                .default(10.0)
+                .help("sim: scene time per frame id"),
+        )
+        .param(
+            ParamContract::float("noise")
+                .default(SimParams::default().noise)
+                .help("sim: thermal noise per I/Q in ADC counts"),
+        )
+        .param(
+            ParamContract::path("path")
+                .default("")
+                .help("replay: red-rover radar directory or DCA1000 .bin"),
+        )
+        .param(
+            ParamContract::float("speed")
+                .default(1.0)
+                .help("replay: 1 = recorded speed, 0 = as fast as possible"),
+        )
+        .param(
+            ParamContract::bool("loop")
+                .default(false)
+                .help("replay: start over at the end"),
+        )
+        .param(
+            ParamContract::string("bind")
+                .default("192.168.33.30")
+                .help("dca1000: host address"),
+        )
+        .param(ParamContract::int("data_port").default(dca1000::DEFAULT_DATA_PORT as i64))
+        .param(
+            ParamContract::string("fpga")
+                .default("192.168.33.180")
+                .help("dca1000: card address"),
+        )
+        .param(
+            ParamContract::int("config_port")
+                .default(dca1000::DEFAULT_CONFIG_PORT as i64)
+                .help("dca1000: the card's config port"),
+        )
+        .param(
+            ParamContract::int("host_config_port")
+                .default(dca1000::DEFAULT_CONFIG_PORT as i64)
+                .help("dca1000: local port for config replies (0 = any)"),
+        )
+        .param(
+            ParamContract::bool("configure")
+                .default(true)
+                .help("dca1000: send the start-up command sequence"),
+        )
+        .param(
+            ParamContract::int("packet_delay_us")
+                .default(25)
+                .help("dca1000: delay between packets"),
+        )
+        .param(ParamContract::string("radar_cli").default("").help(
+            "dca1000: the radar's CLI UART (e.g. /dev/ttyACM0); empty = configured elsewhere",
+        ))
+        .param(
+            ParamContract::path("radar_cfg")
+                .default("")
+                .help("dca1000: mmWave CLI profile sent line by line over radar_cli"),
+        )
+        .output(PortContract::new("raw").dtype(DType::C32).shape(shape));
     run_node(contract, |ctx| {
         let mode: String = ctx.param("mode")?;
         match mode.as_str() {
@@ -231,6 +240,17 @@ fn run_capture(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
     } else {
         None
     };
+    // The radar is configured and started after the card records, so no chirp is missed.
+    let (port, profile): (String, String) = (ctx.param("radar_cli")?, ctx.param("radar_cfg")?);
+    if !port.is_empty() {
+        let profile = ctx.graph().dir().join(profile);
+        let n = gradeflow_radar::cli::configure(&port, &profile, Duration::from_secs(2))
+            .map_err(|e| Error::Usage(e.to_string()))?;
+        tracing::info!(
+            "radar at {port}: {n} profile commands from {} accepted",
+            profile.display()
+        );
+    }
     let [l, t, r, n] = cfg.frame_shape();
     let mut assembler = Assembler::new(l * t * r * n * 4);
     let out = ctx.output("raw")?;
