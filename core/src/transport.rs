@@ -227,11 +227,6 @@ impl ProducerPort {
             acks,
         })
     }
-
-    pub fn subscriber_count(&self) -> usize {
-        use iceoryx2::service::port_factory::PortFactory;
-        self.service.dynamic_config().number_of_subscribers()
-    }
 }
 
 /// Consumer side of an edge.

@@ -1,6 +1,6 @@
 //! Per-frame cost of the camera simulator, and a raw dump of one frame for a look:
 //! `cargo run --release -p gradeflow-camera --example render_timing -- [OUT_PREFIX]`.
-use gradeflow_camera::{Camera, Intrinsics, render_frame};
+use gradeflow_camera::{Camera, Intrinsics};
 use gradeflow_scene::Building;
 use std::time::Instant;
 
@@ -10,7 +10,8 @@ fn main() {
     let buildings: Vec<Building> = (0..5).map(Building::generate).collect();
     let t0 = Instant::now();
     for f in 0..frames {
-        let _ = render_frame(&buildings[(f / 20) as usize], &cam, f * 7, 10.0, 0.32);
+        let scene = buildings[(f / 20) as usize].snapshot(f * 7, 10.0, cam.max_depth + 1.0);
+        let _ = cam.render_scheduled(&scene, 0.32);
     }
     println!(
         "render: {:.2} ms/frame",
@@ -21,7 +22,8 @@ fn main() {
             .into_iter()
             .enumerate()
         {
-            let (_, r) = render_frame(&Building::generate(seed), &cam, frame, 10.0, 0.32);
+            let scene = Building::generate(seed).snapshot(frame, 10.0, cam.max_depth + 1.0);
+            let (_, r) = cam.render_scheduled(&scene, 0.32);
             std::fs::write(format!("{prefix}{i}.rgb"), &r.rgb).unwrap();
             std::fs::write(format!("{prefix}{i}.clear"), &r.clear).unwrap();
             let d: Vec<u8> = r

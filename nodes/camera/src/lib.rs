@@ -11,7 +11,7 @@
 
 pub mod replay;
 
-use gradeflow_scene::{Building, Ray, Snapshot, Vec3};
+use gradeflow_scene::{Ray, Snapshot, Vec3};
 use noise::{NoiseFn, Perlin};
 
 /// IR sensor thresholds of the paper's smoke strata.
@@ -148,6 +148,13 @@ impl Camera {
         }
     }
 
+    /// Render `scene` in the smoke its building's schedule gives at that time.
+    pub fn render_scheduled(&self, scene: &Snapshot, max_beta: f32) -> (Smoke, Rendered) {
+        let smoke = Smoke::for_frame(scene.building, scene.time_s, max_beta);
+        let rendered = self.render(scene, &smoke);
+        (smoke, rendered)
+    }
+
     pub fn render(&self, scene: &Snapshot, smoke: &Smoke) -> Rendered {
         let k = &self.intrinsics;
         let n = k.width * k.height;
@@ -230,23 +237,10 @@ pub fn stratum(ir: f32) -> &'static str {
     }
 }
 
-/// Render frame `frame` of `building` (convenience for tools and tests).
-pub fn render_frame(
-    building: &Building,
-    camera: &Camera,
-    frame: u64,
-    fps: f64,
-    max_beta: f32,
-) -> (Snapshot, Rendered) {
-    let scene = building.snapshot(frame, fps, camera.max_depth + 1.0);
-    let smoke = Smoke::for_frame(building.seed, scene.time_s, max_beta);
-    let r = camera.render(&scene, &smoke);
-    (scene, r)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use gradeflow_scene::Building;
 
     fn camera() -> Camera {
         Camera::new(Intrinsics::with_hfov(256, 128, 90.0), 11.18)

@@ -10,7 +10,7 @@
 //! IR particle reading, mean extinction β (1/m), mean transmission.
 
 use gradeflow_camera::replay::{ImageSequence, read_timestamps};
-use gradeflow_camera::{Camera, Intrinsics, Smoke};
+use gradeflow_camera::{Camera, Intrinsics};
 use gradeflow_core::prelude::*;
 use gradeflow_scene::Building;
 use std::process::ExitCode;
@@ -145,8 +145,7 @@ fn run_sim(ctx: &mut NodeContext) -> Result<()> {
     let mut pacer = ctx.pacer(ctx.param("rate_hz")?);
     while let Some(mut meta) = ctx.next_frame(&mut pacer) {
         let scene = building.snapshot(meta.frame_id, fps, camera.max_depth + 1.0);
-        let smoke = Smoke::for_frame(building.seed, scene.time_s, max_beta);
-        let r = camera.render(&scene, &smoke);
+        let (smoke, r) = camera.render_scheduled(&scene, max_beta);
         if smoke.beta > 0.0 {
             meta.flags |= flags::DEGRADED;
         }

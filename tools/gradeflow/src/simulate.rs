@@ -12,7 +12,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use gradeflow_camera::{Camera, Intrinsics, Smoke};
+use gradeflow_camera::{Camera, Intrinsics};
 use gradeflow_fft::{Complex32, Config, Processor, Representation};
 use gradeflow_radar::FmcwConfig;
 use gradeflow_radar::sim::{self, SimParams, Synthesizer};
@@ -158,8 +158,7 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode> {
             processor.represent(&frame, &repr, &mut spectrum)?;
             out.push(&spectrum)?;
         }
-        let smoke = Smoke::for_frame(b, scene.time_s, a.max_beta);
-        let img = camera.render(&scene, &smoke);
+        let (smoke, img) = camera.render_scheduled(&scene, a.max_beta);
         rgb.push(&img.rgb)?;
         clear.push(&img.clear)?;
         depth.push(&img.depth)?;
