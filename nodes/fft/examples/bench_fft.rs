@@ -13,12 +13,14 @@
 //! (the DCA1000 conversion first, as for a raw capture). The process is single-threaded;
 //! the script pins it to one CPU. Prints one JSON object.
 
-use gradeflow_fft::{
-    AxisOptions, Complex32, Config, Processor, Representation, iq_from_iiqq, iq_from_iiqq_into,
-};
+use gradeflow_fft::{Complex32, Processor, Representation, iq_from_iiqq, iq_from_iiqq_into};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::time::Instant;
+
+#[path = "../tests/common/golden_case.rs"]
+mod golden_case;
+use golden_case::config;
 
 fn main() -> Result<(), String> {
     let mut case_name = "grt".to_string();
@@ -100,22 +102,6 @@ fn main() -> Result<(), String> {
     });
     println!("{report}");
     Ok(())
-}
-
-fn config(case: &Value) -> Config {
-    let opts = |axis: &str| AxisOptions {
-        window: match &case["window"] {
-            Value::Bool(b) => *b,
-            per_axis => per_axis[axis].as_bool().unwrap_or(false),
-        },
-        size: case["size"][axis].as_u64().map(|v| v as usize),
-    };
-    Config {
-        range: opts("range"),
-        doppler: opts("doppler"),
-        elevation: opts("elevation"),
-        azimuth: opts("azimuth"),
-    }
 }
 
 /// Median, p99, mean and min in milliseconds of `iters` calls after `iters / 10 + 5`

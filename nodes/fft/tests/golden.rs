@@ -18,6 +18,10 @@ use gradeflow_fft::{
 use serde_json::Value;
 use std::path::PathBuf;
 
+#[path = "common/golden_case.rs"]
+mod golden_case;
+use golden_case::config;
+
 const MAX_REL_TO_PEAK: f64 = 1e-4;
 const ELEMENTWISE_FLOOR: f64 = 1e-3;
 const MAX_ELEMENTWISE: f64 = 1e-3;
@@ -39,24 +43,6 @@ fn load<T: npyz::Deserialize>(file: &str) -> (Vec<usize>, Vec<T>) {
         shape,
         npy.into_vec().unwrap_or_else(|e| panic!("{file}: {e}")),
     )
-}
-
-/// The xwr `window=` / `size=` options of a case as a [`Config`].
-fn config(case: &Value) -> Config {
-    let opts = |axis: &str| AxisOptions {
-        // A bool applies to every axis; in a dict, missing axes are unwindowed (as in xwr).
-        window: match &case["window"] {
-            Value::Bool(b) => *b,
-            per_axis => per_axis[axis].as_bool().unwrap_or(false),
-        },
-        size: case["size"][axis].as_u64().map(|v| v as usize),
-    };
-    Config {
-        range: opts("range"),
-        doppler: opts("doppler"),
-        elevation: opts("elevation"),
-        azimuth: opts("azimuth"),
-    }
 }
 
 #[derive(Debug)]
