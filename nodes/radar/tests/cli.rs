@@ -47,8 +47,11 @@ fn fake_radar(master: std::fs::File) -> std::sync::mpsc::Receiver<String> {
             } else {
                 "Done\n"
             };
-            let _ = out.write_all(format!("{line}\nmmwDemo:/>{answer}").as_bytes());
+            // Report the line before answering it: once answered, `configure` may return
+            // and the test reads the report at once.
+            let reply = format!("{line}\nmmwDemo:/>{answer}");
             let _ = tx.send(line);
+            let _ = out.write_all(reply.as_bytes());
         }
     });
     rx
