@@ -1,0 +1,142 @@
+"""Export GRADE-sim models to ONNX (opset 17, static batch-1 shapes of docs/models.md), check them
+with onnx.checker and onnxruntime against PyTorch, and write parity tensors.
+
+    python tools/train/export.py --ckpt /work/ckpt --out models/grade-sim          # trained
+    python tools/train/export.py --random --out models/grade-sim                   # untrained
+"""
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import models as M  # noqa: E402
+from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, build  # noqa: E402
+
+OPSET = 17
+
+
+def io_spec(name, net):
+    """(inputs: [(name, shape)], outputs: [name]) of each shipped model."""
+    if name == "radar_depth":
+        return [("spectrum", (1, 64, 2, 8, 256, 2))], ["depth"]
+    if name == "vae_encoder":
+        return [("depth", (1, 1, 128, 256))], ["latent"]
+    if name == "vae_decoder":
+        return [("latent", (1, M.LATENT_CH, 16, 32))], ["depth"]
+    if name == "unet":
+        return ([("sample", (1, 2 * M.LATENT_CH, 16, 32)), ("timestep", (1,))]
+                + list(net.guidance_shapes())), ["model_output"]
+    if name == "rgb_guidance":
+        return [("rgb", (1, 3, 128, 256))], [n for n, _ in net.guidance_shapes()]
+    if name == "rgb_depth":
+        return [("rgb", (1, 3, 128, 256))], ["depth"]
+    raise KeyError(name)
+
+
+def parity_inputs(name, shapes, seed=1234):
+    """Fixed, plausible parity inputs (seeded)."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for n, s in shapes:
+        if n == "spectrum":
+            x = np.empty(s, np.float32)
+            x[..., 0] = rng.gamma(0.5, 20.0, size=s[:-1]).astype(np.float32)
+            x[..., 1] = rng.random(size=s[:-1], dtype=np.float32)
+        elif n == "timestep":
+            x = np.array([499.0], np.float32)
+        elif n == "rgb":
+            x = rng.random(size=s, dtype=np.float32)
+        elif n == "depth":
+            x = rng.uniform(-1, 1, size=s).astype(np.float32)
+        else:
+            x = rng.standard_normal(size=s).astype(np.float32)
+            if n.startswith("guidance_"):
+                x *= 0.1
+        out[n] = x
+    return out
+
+
+def export_one(name, net, out_dir, parity_dir, sample=None):
+    net = net.eval()
+    ins, outs = io_spec(name, net)
+    feeds = sample if sample is not None else parity_inputs(name, ins)
+    args = tuple(torch.from_numpy(feeds[n]) for n, _ in ins)
+    path = os.path.join(out_dir, f"{name}.onnx")
+    with torch.no_grad():
+        ref = net(*args)
+        ref = ref if isinstance(ref, tuple) else (ref,)
+        torch.onnx.export(net, args, path, input_names=[n for n, _ in ins], output_names=outs,
+                          opset_version=OPSET, dynamo=False, do_constant_folding=True)
+    import onnx
+    import onnxruntime as ort
+    m = onnx.load(path)
+    onnx.checker.check_model(m, full_check=True)
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = 1
+    so.inter_op_num_threads = 1
+    sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == [n for n, _ in ins], name
+    assert [o.name for o in sess.get_outputs()] == outs, name
+    got = sess.run(outs, feeds)
+    worst = 0.0
+    os.makedirs(os.path.join(parity_dir, name), exist_ok=True)
+    for n, _ in ins:
+        np.save(os.path.join(parity_dir, name, f"in.{n}.npy"), feeds[n])
+    for n, r, g in zip(outs, ref, got):
+        r = r.numpy()
+        assert r.shape == g.shape, (name, n, r.shape, g.shape)
+        scale = max(float(np.abs(r).max()), 1e-6)
+        err = float(np.abs(r - g).max()) / scale
+        worst = max(worst, err)
+        np.save(os.path.join(parity_dir, name, f"out.{n}.npy"), r.astype(np.float32))
+    status = "OK" if worst <= 1e-4 else "FAIL"
+    print(f"{name}: {os.path.getsize(path) / 1e6:.2f} MB, params {sum(p.numel() for p in net.parameters())}, "
+          f"ORT vs torch max rel err {worst:.2e} {status}", flush=True)
+    if worst > 1e-4:
+        raise SystemExit(f"parity failure in {name}")
+    return worst
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ckpt", default="/work/ckpt")
+    ap.add_argument("--out", default="models/grade-sim")
+    ap.add_argument("--random", action="store_true", help="export untrained (random-init) weights")
+    ap.add_argument("--only", nargs="*")
+    a = ap.parse_args()
+    torch.manual_seed(0)
+    torch.set_num_threads(2)
+    os.makedirs(a.out, exist_ok=True)
+    parity_dir = os.path.join(a.out, "parity")
+    nets = build()
+    if a.random:
+        # Untrained export: zero-initialised guidance convs would make the parity outputs all
+        # zeros, so give them small random weights here (trained export: the trained weights).
+        g = nets["rgb_guidance"]
+        for z in (g.z_mid, g.z_up2, g.z_up1):
+            torch.nn.init.normal_(z.weight, std=0.05)
+            torch.nn.init.normal_(z.bias, std=0.05)
+    else:
+        for name, net in nets.items():
+            p = os.path.join(a.ckpt, f"{name}.pt")
+            if not os.path.exists(p):
+                raise SystemExit(f"missing checkpoint {p}")
+            net.load_state_dict(torch.load(p, map_location="cpu"))
+    for name, net in nets.items():
+        if a.only and name not in a.only:
+            continue
+        export_one(name, net, a.out, parity_dir)
+    with open(os.path.join(a.out, "scheduler_config.json"), "w") as f:
+        json.dump(SCHEDULER_CONFIG, f, indent=2)
+        f.write("\n")
+    with open(os.path.join(a.out, "depth_normalization.json"), "w") as f:
+        json.dump(DEPTH_NORMALIZATION, f, indent=2)
+        f.write("\n")
+
+
+if __name__ == "__main__":
+    main()
