@@ -61,6 +61,7 @@ class RadarDepth(nn.Module):
         self.pd, self.pr = pd, pr
         self.gd, self.gr = 64 // pd, 256 // pr
         self.ntok = self.gd * self.gr
+        self.d = d
         self.embed = nn.Conv2d(pd, d, (16, 2 * pr), (16, 2 * pr))
         self.pos = nn.Parameter(torch.randn(1, self.ntok, d) * 0.02)
         self.layers = nn.ModuleList()
@@ -79,32 +80,31 @@ class RadarDepth(nn.Module):
 
     def tokens(self, x):
         # x: [B, 64(D), 2(E), 8(A), 256(R), 2(C)] -> [B, gD*gR, d], token order (Doppler, range)
-        b = x.shape[0]
-        x = torch.log1p(x).reshape(b * self.gd, self.pd, 16, 512)
+        # (-1 / fixed sizes instead of x.shape so the ONNX graph has no Shape/Gather ops)
+        x = torch.log1p(x).reshape(-1, self.pd, 16, 512)
         g = self.embed(x)  # [B*gD, d, 1, gR]
-        d = g.shape[1]
-        return g.reshape(b, self.gd, d, self.gr).permute(0, 1, 3, 2).reshape(b, self.ntok, d)
+        d = self.d
+        return g.reshape(-1, self.gd, d, self.gr).permute(0, 1, 3, 2).reshape(-1, self.ntok, d)
 
     def forward(self, spectrum):
-        b = spectrum.shape[0]
         h = self.tokens(spectrum) + self.pos
-        d = h.shape[-1]
+        d = self.d
         nh, hd = self.heads, d // self.heads
         for L in self.layers:
             y = L["ln1"](h)
-            qkv = L["qkv"](y).reshape(b, self.ntok, 3, nh, hd).permute(2, 0, 3, 1, 4)
+            qkv = L["qkv"](y).reshape(-1, self.ntok, 3, nh, hd).permute(2, 0, 3, 1, 4)
             q, k, v = qkv[0], qkv[1], qkv[2]
             a = torch.softmax(torch.matmul(q, k.transpose(-1, -2)) * (1.0 / math.sqrt(hd)), dim=-1)
-            y = torch.matmul(a, v).permute(0, 2, 1, 3).reshape(b, self.ntok, d)
+            y = torch.matmul(a, v).permute(0, 2, 1, 3).reshape(-1, self.ntok, d)
             h = h + L["proj"](y)
             h = h + L["fc2"](F.gelu(L["fc1"](L["ln2"](h))))
         h = self.ln(h)
-        g = h.transpose(1, 2).reshape(b, d, self.gd, self.gr)
+        g = h.transpose(1, 2).reshape(-1, d, self.gd, self.gr)
         for blk in self.dec:
             g = F.interpolate(g, scale_factor=2.0, mode="bilinear", align_corners=False)
             g = blk(g)
         g = self.head(g)
-        g = F.interpolate(g, size=(self.out_h, self.out_w), mode="bilinear", align_corners=False)
+        g = F.interpolate(g, scale_factor=2.0, mode="bilinear", align_corners=False)  # 64x128 -> 128x256
         return torch.sigmoid(g) * MAX_DEPTH_M
 
 

@@ -1,0 +1,67 @@
+"""Loading the simulator's dataset directories (gradeflow-sim-v1, see meta.json)."""
+import json
+import os
+
+import numpy as np
+import torch
+
+from models import MAX_DEPTH_M
+
+VAL_BUILDINGS = (27, 28, 29)  # held out of the train split for validation; the test split is never trained on
+
+
+class Split:
+    def __init__(self, root, load_radar=False):
+        self.root = root
+        with open(os.path.join(root, "meta.json")) as f:
+            self.meta = json.load(f)
+        L = lambda n, mm="r": np.load(os.path.join(root, n), mmap_mode=mm)
+        self.radar = L("radar.npy")
+        if load_radar:
+            self.radar = np.ascontiguousarray(self.radar)
+        self.rgb = L("rgb.npy")
+        self.clear = L("clear.npy")
+        self.depth = np.ascontiguousarray(L("depth.npy"))
+        self.smoke = np.asarray(L("smoke.npy"))
+        self.intr = np.asarray(L("intrinsics.npy"))
+        self.building = np.asarray(L("building.npy")).astype(np.int64)
+        self.n = len(self.depth)
+
+    def indices(self, part):
+        """part: 'train' (buildings not in VAL_BUILDINGS), 'val', or 'all'."""
+        v = np.isin(self.building, VAL_BUILDINGS)
+        if part == "train":
+            return np.nonzero(~v)[0]
+        if part == "val":
+            return np.nonzero(v)[0]
+        return np.arange(self.n)
+
+
+def t_radar(split, idx):
+    return torch.from_numpy(np.asarray(split.radar[np.sort(idx)] if False else split.radar[idx], np.float32))
+
+
+def t_depth(split, idx):
+    return torch.from_numpy(split.depth[idx][:, None].astype(np.float32))  # NaN = invalid
+
+
+def t_rgb(arr_u8):
+    return torch.from_numpy(np.ascontiguousarray(arr_u8)).permute(0, 3, 1, 2).float() / 255.0
+
+
+def norm_depth(d_m):
+    """metres -> [-1, 1] (depth_normalization.json: min 0, max 11.18); NaN -> far (11.18)."""
+    d = torch.nan_to_num(d_m, nan=MAX_DEPTH_M).clamp(0, MAX_DEPTH_M)
+    return d / MAX_DEPTH_M * 2.0 - 1.0
+
+
+def denorm_depth(x):
+    return (x + 1.0) * 0.5 * MAX_DEPTH_M
+
+
+def batches(idx, bs, rng):
+    """Endless shuffled batches of sorted indices (sorted for mmap locality)."""
+    while True:
+        p = rng.permutation(idx)
+        for i in range(0, len(p) - bs + 1, bs):
+            yield np.sort(p[i:i + bs])
