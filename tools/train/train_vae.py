@@ -28,11 +28,16 @@ def ae_loss(rec, x):
 
 
 def main():
-    a = C.parser(__doc__, minutes=12, bs=16, lr=2e-3).parse_args()
+    ap = C.parser(__doc__, minutes=12, bs=16, lr=2e-3)
+    ap.add_argument("--init", default="", help="continue from <dir>/vae_encoder.pt, vae_decoder.pt")
+    a = ap.parse_args()
     rng = C.setup(a)
     s = D.Split(a.data)
     nets = build()
     enc, dec = nets["vae_encoder"], nets["vae_decoder"]
+    if a.init:
+        enc.load_state_dict(torch.load(os.path.join(a.init, "vae_encoder.pt")))
+        dec.load_state_dict(torch.load(os.path.join(a.init, "vae_decoder.pt")))
     params = list(enc.parameters()) + list(dec.parameters())
     opt = torch.optim.AdamW(params, lr=a.lr, weight_decay=a.wd)
     bud = C.Budget(opt, a.minutes, a.lr, a.max_steps)
