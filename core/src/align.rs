@@ -44,6 +44,8 @@ pub struct Aligner<T> {
     queues: Vec<VecDeque<Pending<T>>>,
     latest: Vec<bool>,
     ended: Vec<bool>,
+    /// Inputs a partial set cannot go without.
+    required: Vec<bool>,
     capacity: usize,
     timeout: Duration,
     policy: AlignPolicy,
@@ -58,10 +60,20 @@ impl<T> Aligner<T> {
             queues: (0..n).map(|_| VecDeque::new()).collect(),
             latest,
             ended: vec![false; n],
+            required: vec![false; n],
             capacity: capacity.max(1),
             timeout,
             policy,
         }
+    }
+
+    /// Under the `partial` policy, a set missing any input marked here is discarded (and
+    /// counted) instead of delivered: a node can do without an optional partner, never
+    /// without its main input.
+    pub fn with_required(mut self, required: Vec<bool>) -> Self {
+        assert_eq!(required.len(), self.queues.len());
+        self.required = required;
+        self
     }
 
     /// Whether input `port` may take another frame without dropping one.
@@ -114,13 +126,17 @@ impl<T> Aligner<T> {
             let Some(oldest) = self.oldest_expired(now) else {
                 return (None, drops);
             };
-            match self.policy {
-                AlignPolicy::Partial => return (Some(self.take(oldest, true)), drops),
-                AlignPolicy::Drop => {
-                    let set = self.take(oldest, true);
-                    drops.unmatched += set.items.iter().flatten().count() as u64;
-                }
+            let set = self.take(oldest, true);
+            let usable = self.policy == AlignPolicy::Partial
+                && set
+                    .items
+                    .iter()
+                    .zip(&self.required)
+                    .all(|(item, required)| item.is_some() || !required);
+            if usable {
+                return (Some(set), drops);
             }
+            drops.unmatched += set.items.iter().flatten().count() as u64;
         }
     }
 
@@ -243,6 +259,20 @@ mod tests {
         assert!(set.is_none());
         assert_eq!(drops.unmatched, 1);
         assert!(a.next_deadline().is_none());
+    }
+
+    #[test]
+    fn a_partial_set_without_a_required_input_is_discarded_and_counted() {
+        let mut a =
+            aligner(vec![false, false], AlignPolicy::Partial).with_required(vec![true, false]);
+        let t = Instant::now();
+        a.push(1, 7, 70, t);
+        a.push(0, 8, 80, t);
+        let later = t + Duration::from_millis(150);
+        let (set, drops) = a.next(later);
+        let set = set.expect("frame 8 without its optional partner");
+        assert_eq!((set.frame_id, set.partial), (8, true));
+        assert_eq!(drops.unmatched, 1, "frame 7 had only the optional input");
     }
 
     #[test]

@@ -321,6 +321,34 @@ impl NodeContext {
             .expect("index checked at start")
     }
 
+    /// The declared output that input `name` is connected to (`None` when unconnected), so
+    /// a node can check what it will receive against its model before the first frame.
+    pub fn upstream(&self, name: &str) -> Option<&OutputSpec> {
+        let input = self.spec().inputs.get(name)?.get_ref();
+        let from = input.0.from.as_ref()?;
+        let (node, output) = split_port(from.get_ref())?;
+        self.graph.output(node, output)
+    }
+
+    /// Refuse to start unless input `name`'s producer declares exactly `want` (when it is
+    /// connected): a model node calls this with its model's shape before the first frame.
+    pub fn expect_input_shape(&self, name: &str, want: &[usize]) -> Result<()> {
+        match self.upstream(name) {
+            Some(spec) => expect_shape(&format!("input `{name}`"), spec, want),
+            None => Ok(()),
+        }
+    }
+
+    /// Refuse to start unless this node's output `name` is declared exactly `want`.
+    pub fn expect_output_shape(&self, name: &str, want: &[usize]) -> Result<()> {
+        let spec = self
+            .spec()
+            .outputs
+            .get(name)
+            .ok_or_else(|| Error::Port(format!("no output `{name}` in the graph")))?;
+        expect_shape(&format!("output `{name}`"), spec.get_ref(), want)
+    }
+
     /// Arguments from the graph's `args` (and the command line) not consumed by the SDK.
     pub fn args(&self) -> &[String] {
         &self.args
@@ -561,6 +589,15 @@ impl NodeContext {
             .iter()
             .map(|p| p.table.overflow == Overflow::Latest)
             .collect();
+        let required = ports
+            .iter()
+            .map(|p| {
+                self.contract
+                    .inputs
+                    .iter()
+                    .any(|c| c.name == p.name && c.required)
+            })
+            .collect();
         // Keep one borrowed sample in reserve for the set being processed.
         let capacity = ports.iter().map(|p| p.table.queue).max().unwrap_or(1) + 1;
         let waiter = Waiter::try_new(
@@ -585,7 +622,8 @@ impl NodeContext {
                 capacity,
                 Duration::from_millis(align.timeout_ms),
                 align.policy,
-            ),
+            )
+            .with_required(required),
             ports,
             waiter,
             wake: spec.wake,
@@ -1230,4 +1268,20 @@ impl InputSet {
             .zip(&self.items)
             .filter_map(|(n, r)| r.as_ref().map(|r| (n.as_str(), r)))
     }
+}
+
+fn expect_shape(what: &str, spec: &OutputSpec, want: &[usize]) -> Result<()> {
+    let fits = spec.shape.len() == want.len()
+        && spec
+            .shape
+            .iter()
+            .zip(want)
+            .all(|(d, &w)| matches!(d, Dim::Fixed(v) if *v as usize == w));
+    if fits {
+        return Ok(());
+    }
+    Err(Error::Contract(format!(
+        "{what} is declared {} in the graph; the model takes {want:?}",
+        crate::graph::spec::shape_to_string(&spec.shape)
+    )))
 }
