@@ -1,0 +1,220 @@
+//! ONNX models for gradeflow's learned nodes, run on tract.
+//!
+//! A [`Model`] is loaded once at node start-up: parsed, typed (every input and output gets a
+//! concrete name and shape), optimised and made runnable. Nodes then check it against their
+//! contract with [`Model::expect_input`] / [`Model::expect_output`], so a model that does not
+//! fit the graph is refused before the first frame, naming the file and the tensor.
+
+pub mod parity;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use tract_onnx::prelude::*;
+
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {message}", path.display())]
+pub struct OnnxError {
+    pub path: PathBuf,
+    pub message: String,
+}
+
+/// A float32 input or output of a model, with its ONNX name and concrete shape.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TensorSpec {
+    pub name: String,
+    pub shape: Vec<usize>,
+}
+
+impl TensorSpec {
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl fmt::Display for TensorSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "`{}` {:?}", self.name, self.shape)
+    }
+}
+
+pub struct Model {
+    path: PathBuf,
+    inputs: Vec<TensorSpec>,
+    outputs: Vec<TensorSpec>,
+    state: TypedSimpleState,
+}
+
+impl Model {
+    /// Load, type and optimise an ONNX file. Every input and output must be float32 with a
+    /// fully known shape (the contract fixes batch 1).
+    pub fn load(path: &Path) -> Result<Model, OnnxError> {
+        let fail = |message: String| OnnxError {
+            path: path.to_path_buf(),
+            message,
+        };
+        let typed = tract_onnx::onnx()
+            .model_for_path(path)
+            .and_then(|m| m.into_typed())
+            .map_err(|e| fail(format!("cannot load the model: {e:#}")))?;
+        let spec = |outlet: OutletId, name: String| -> Result<TensorSpec, OnnxError> {
+            let fact = typed
+                .outlet_fact(outlet)
+                .map_err(|e| fail(format!("`{name}`: {e}")))?;
+            if fact.datum_type != f32::datum_type() {
+                return Err(fail(format!(
+                    "`{name}` is {:?}; the contract wants float32",
+                    fact.datum_type
+                )));
+            }
+            let shape = fact.shape.as_concrete().ok_or_else(|| {
+                fail(format!(
+                    "`{name}` has a symbolic shape {:?}; export it with static shapes (batch 1)",
+                    fact.shape
+                ))
+            })?;
+            Ok(TensorSpec {
+                name,
+                shape: shape.to_vec(),
+            })
+        };
+        let inputs = typed
+            .input_outlets()
+            .map_err(|e| fail(e.to_string()))?
+            .iter()
+            .map(|&o| spec(o, typed.node(o.node).name.clone()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let outputs = typed
+            .output_outlets()
+            .map_err(|e| fail(e.to_string()))?
+            .iter()
+            .map(|&o| {
+                let name = typed
+                    .outlet_label(o)
+                    .map_or_else(|| typed.node(o.node).name.clone(), str::to_string);
+                spec(o, name)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let state = typed
+            .into_optimized()
+            .and_then(|m| m.into_runnable())
+            .and_then(|plan| plan.spawn())
+            .map_err(|e| fail(format!("cannot optimise the model: {e:#}")))?;
+        Ok(Model {
+            path: path.to_path_buf(),
+            inputs,
+            outputs,
+            state,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn inputs(&self) -> &[TensorSpec] {
+        &self.inputs
+    }
+
+    pub fn outputs(&self) -> &[TensorSpec] {
+        &self.outputs
+    }
+
+    /// The input called `name`, which must have `shape` (`None` = any extent on that axis).
+    pub fn expect_input(
+        &self,
+        name: &str,
+        shape: &[Option<usize>],
+    ) -> Result<&TensorSpec, OnnxError> {
+        self.expect("input", &self.inputs, name, shape)
+    }
+
+    /// The output called `name`, which must have `shape` (`None` = any extent on that axis).
+    pub fn expect_output(
+        &self,
+        name: &str,
+        shape: &[Option<usize>],
+    ) -> Result<&TensorSpec, OnnxError> {
+        self.expect("output", &self.outputs, name, shape)
+    }
+
+    fn expect<'a>(
+        &self,
+        kind: &str,
+        specs: &'a [TensorSpec],
+        name: &str,
+        shape: &[Option<usize>],
+    ) -> Result<&'a TensorSpec, OnnxError> {
+        let listed = || {
+            specs
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let spec = specs.iter().find(|s| s.name == name).ok_or_else(|| {
+            self.error(format!(
+                "has no {kind} `{name}` (its {kind}s: {})",
+                listed()
+            ))
+        })?;
+        let fits = spec.shape.len() == shape.len()
+            && spec
+                .shape
+                .iter()
+                .zip(shape)
+                .all(|(&d, want)| want.is_none_or(|w| w == d));
+        if !fits {
+            let want: Vec<String> = shape
+                .iter()
+                .map(|d| d.map_or("_".into(), |d| d.to_string()))
+                .collect();
+            return Err(self.error(format!(
+                "{kind} `{name}` is {:?}; the contract wants [{}]",
+                spec.shape,
+                want.join(", ")
+            )));
+        }
+        Ok(spec)
+    }
+
+    /// An error about this model, naming its file.
+    pub fn error(&self, message: String) -> OnnxError {
+        OnnxError {
+            path: self.path.clone(),
+            message,
+        }
+    }
+
+    /// Run on one float32 buffer per input, in the model's input order; returns the outputs
+    /// in the model's output order.
+    pub fn run(&mut self, inputs: &[&[f32]]) -> Result<Vec<Vec<f32>>, OnnxError> {
+        if inputs.len() != self.inputs.len() {
+            return Err(self.error(format!(
+                "given {} inputs, the model has {}",
+                inputs.len(),
+                self.inputs.len()
+            )));
+        }
+        let mut feed = TVec::new();
+        for (spec, data) in self.inputs.iter().zip(inputs) {
+            let t = Tensor::from_shape(&spec.shape, data)
+                .map_err(|e| self.error(format!("input {spec}: {e}")))?;
+            feed.push(t.into_tvalue());
+        }
+        let out = self
+            .state
+            .run(feed)
+            .map_err(|e| self.error(format!("inference failed: {e:#}")))?;
+        out.iter()
+            .map(|t| {
+                t.to_plain_array_view::<f32>()
+                    .map(|v| v.iter().copied().collect())
+                    .map_err(|e| self.error(format!("output: {e}")))
+            })
+            .collect()
+    }
+}
