@@ -1,0 +1,261 @@
+//! GRADE Stage 2 (§3.3 of the paper): the radar depth is encoded once into a conditioning
+//! latent z_c; from seeded Gaussian noise, a U-Net sees [z_t, z_c] (8 channels) and the
+//! timestep at every DDIM step, with the RGB guidance residuals added to its mid and
+//! decoder blocks; the final latent is decoded to metric depth.
+//!
+//! The models and their tensors are specified in `docs/models.md`.
+
+pub mod scheduler;
+
+use gradeflow_onnx::{Model, OnnxError, TensorSpec};
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use scheduler::{Ddim, SchedulerConfig, SchedulerError};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, thiserror::Error)]
+pub enum DiffusionError {
+    #[error(transparent)]
+    Model(#[from] OnnxError),
+    #[error(transparent)]
+    Scheduler(#[from] SchedulerError),
+    #[error("{path}: {message}")]
+    Sidecar { path: PathBuf, message: String },
+    #[error("{0}")]
+    Input(String),
+}
+
+/// Metres ↔ the autoencoder's [-1, 1] range (`depth_normalization.json`).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthNormalization {
+    pub min_m: f32,
+    pub max_m: f32,
+}
+
+impl DepthNormalization {
+    pub fn from_file(path: &Path) -> Result<Self, DiffusionError> {
+        let fail = |message: String| DiffusionError::Sidecar {
+            path: path.to_path_buf(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+        let n: DepthNormalization = serde_json::from_str(&text).map_err(|e| fail(e.to_string()))?;
+        if !(n.min_m.is_finite() && n.max_m.is_finite() && n.max_m > n.min_m) {
+            return Err(fail(format!(
+                "min_m {} and max_m {} must be finite with max_m > min_m",
+                n.min_m, n.max_m
+            )));
+        }
+        Ok(n)
+    }
+
+    /// Metres to [-1, 1]; depths outside the range (and NaN: no return) clip to it.
+    pub fn normalize(&self, metres: f32) -> f32 {
+        let m = if metres.is_nan() { self.max_m } else { metres };
+        let m = m.clamp(self.min_m, self.max_m);
+        2.0 * (m - self.min_m) / (self.max_m - self.min_m) - 1.0
+    }
+
+    pub fn denormalize(&self, x: f32) -> f32 {
+        self.min_m + (x.clamp(-1.0, 1.0) + 1.0) * 0.5 * (self.max_m - self.min_m)
+    }
+}
+
+/// Where the diffusion node's files are; [`ModelFiles::in_dir`] gives the contract's names.
+#[derive(Debug, Clone)]
+pub struct ModelFiles {
+    pub vae_encoder: PathBuf,
+    pub vae_decoder: PathBuf,
+    pub unet: PathBuf,
+    pub scheduler_config: PathBuf,
+    pub depth_normalization: PathBuf,
+}
+
+impl ModelFiles {
+    pub fn in_dir(dir: &Path) -> Self {
+        ModelFiles {
+            vae_encoder: dir.join("vae_encoder.onnx"),
+            vae_decoder: dir.join("vae_decoder.onnx"),
+            unet: dir.join("unet.onnx"),
+            scheduler_config: dir.join("scheduler_config.json"),
+            depth_normalization: dir.join("depth_normalization.json"),
+        }
+    }
+}
+
+/// Time spent per part of one refinement.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Timing {
+    pub encode: Duration,
+    pub denoise: Duration,
+    pub decode: Duration,
+}
+
+pub struct DepthDiffusion {
+    encoder: Model,
+    decoder: Model,
+    unet: Model,
+    ddim: Ddim,
+    normalization: DepthNormalization,
+    depth: [usize; 2],
+    latent_len: usize,
+    sample_index: usize,
+    timestep_index: usize,
+    /// The U-Net's guidance inputs, in its input order, with their input indices.
+    guidance: Vec<(usize, TensorSpec)>,
+}
+
+impl DepthDiffusion {
+    /// Load the models and check them against each other and the contract.
+    pub fn load(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
+        let config = SchedulerConfig::from_file(&files.scheduler_config)?;
+        let ddim = Ddim::new(config, steps)?;
+        let normalization = DepthNormalization::from_file(&files.depth_normalization)?;
+        let encoder = Model::load(&files.vae_encoder)?;
+        let decoder = Model::load(&files.vae_decoder)?;
+        let unet = Model::load(&files.unet)?;
+
+        let input = encoder.expect_input("depth", &[Some(1), Some(1), None, None])?;
+        let depth = [input.shape[2], input.shape[3]];
+        let latent = encoder
+            .expect_output("latent", &[Some(1), None, None, None])?
+            .clone();
+        let exact = |s: &[usize]| s.iter().map(|&d| Some(d)).collect::<Vec<_>>();
+        decoder.expect_input("latent", &exact(&latent.shape))?;
+        decoder.expect_output("depth", &exact(&input.shape))?;
+        let (c, h, w) = (latent.shape[1], latent.shape[2], latent.shape[3]);
+        unet.expect_input("sample", &[Some(1), Some(2 * c), Some(h), Some(w)])?;
+        unet.expect_input("timestep", &[Some(1)])?;
+        unet.expect_output("model_output", &exact(&latent.shape))?;
+        let index = |name: &str| unet.inputs().iter().position(|s| s.name == name).unwrap();
+        let mut guidance = Vec::new();
+        for (i, spec) in unet.inputs().iter().enumerate() {
+            match spec.name.as_str() {
+                "sample" | "timestep" => {}
+                n if n.starts_with("guidance_") => guidance.push((i, spec.clone())),
+                n => {
+                    return Err(unet
+                        .error(format!(
+                            "input `{n}` is not in the contract (sample, timestep, guidance_*)"
+                        ))
+                        .into());
+                }
+            }
+        }
+        Ok(DepthDiffusion {
+            sample_index: index("sample"),
+            timestep_index: index("timestep"),
+            encoder,
+            decoder,
+            unet,
+            ddim,
+            normalization,
+            depth,
+            latent_len: latent.len(),
+            guidance,
+        })
+    }
+
+    /// `[H, W]` of the depth images in and out.
+    pub fn depth_shape(&self) -> [usize; 2] {
+        self.depth
+    }
+
+    /// The guidance tensors the U-Net takes, in the order they are packed.
+    pub fn guidance_inputs(&self) -> impl Iterator<Item = &TensorSpec> {
+        self.guidance.iter().map(|(_, s)| s)
+    }
+
+    /// Values of one packed guidance tensor (see `docs/models.md`).
+    pub fn guidance_len(&self) -> usize {
+        self.guidance.iter().map(|(_, s)| s.len()).sum()
+    }
+
+    pub fn timesteps(&self) -> &[usize] {
+        self.ddim.timesteps()
+    }
+
+    /// Refine `radar_depth` (metres, `[H, W]`) into `out` (metres). `guidance` is the packed
+    /// residuals of the RGB branch; `None` runs radar-only diffusion (zero residuals). The
+    /// result depends only on the inputs and `seed`.
+    pub fn refine(
+        &mut self,
+        radar_depth: &[f32],
+        guidance: Option<&[f32]>,
+        seed: u64,
+        out: &mut [f32],
+    ) -> Result<Timing, DiffusionError> {
+        let pixels = self.depth[0] * self.depth[1];
+        if radar_depth.len() != pixels || out.len() != pixels {
+            return Err(DiffusionError::Input(format!(
+                "depth images must have {pixels} values ({:?}), got {} in and {} out",
+                self.depth,
+                radar_depth.len(),
+                out.len()
+            )));
+        }
+        if let Some(g) = guidance
+            && g.len() != self.guidance_len()
+        {
+            return Err(DiffusionError::Input(format!(
+                "guidance has {} values; the U-Net takes {}",
+                g.len(),
+                self.guidance_len()
+            )));
+        }
+        let mut timing = Timing::default();
+        let start = Instant::now();
+        let normalized: Vec<f32> = radar_depth
+            .iter()
+            .map(|&d| self.normalization.normalize(d))
+            .collect();
+        let cond = self.encoder.run(&[&normalized])?.swap_remove(0);
+        timing.encode = start.elapsed();
+
+        let start = Instant::now();
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let mut latent: Vec<f32> = (0..self.latent_len)
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        let zeros: Vec<Vec<f32>> = self
+            .guidance
+            .iter()
+            .map(|(_, s)| vec![0.0; s.len()])
+            .collect();
+        let mut parts: Vec<&[f32]> = Vec::with_capacity(self.guidance.len());
+        let mut offset = 0;
+        for ((_, spec), zero) in self.guidance.iter().zip(&zeros) {
+            parts.push(match guidance {
+                Some(g) => &g[offset..offset + spec.len()],
+                None => zero,
+            });
+            offset += spec.len();
+        }
+        let mut sample = vec![0.0f32; 2 * self.latent_len];
+        sample[self.latent_len..].copy_from_slice(&cond);
+        for &t in self.ddim.timesteps() {
+            sample[..self.latent_len].copy_from_slice(&latent);
+            let timestep = [t as f32];
+            let mut feed: Vec<&[f32]> = vec![&[]; self.unet.inputs().len()];
+            feed[self.sample_index] = &sample;
+            feed[self.timestep_index] = &timestep;
+            for ((i, _), part) in self.guidance.iter().zip(&parts) {
+                feed[*i] = part;
+            }
+            let model_output = self.unet.run(&feed)?.swap_remove(0);
+            self.ddim.step(&model_output, t, &mut latent);
+        }
+        timing.denoise = start.elapsed();
+
+        let start = Instant::now();
+        let decoded = self.decoder.run(&[&latent])?.swap_remove(0);
+        for (o, d) in out.iter_mut().zip(&decoded) {
+            *o = self.normalization.denormalize(*d);
+        }
+        timing.decode = start.elapsed();
+        Ok(timing)
+    }
+}

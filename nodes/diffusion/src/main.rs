@@ -1,0 +1,76 @@
+//! `gradeflow-diffusion`: refines the radar depth with the radar-conditioned latent diffusion
+//! of GRADE Stage 2, optionally guided by the RGB branch's residuals.
+
+use gradeflow_core::prelude::*;
+use gradeflow_diffusion::{DepthDiffusion, ModelFiles};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-diffusion",
+        "radar-conditioned latent diffusion (DDIM) refining metric depth",
+    )
+    .param(
+        ParamContract::path("models")
+            .default("models/grade-sim")
+            .help("directory with vae_encoder/vae_decoder/unet.onnx, scheduler_config.json, depth_normalization.json"),
+    )
+    .param(ParamContract::int("steps").default(8).help("DDIM steps"))
+    .param(
+        ParamContract::int("seed")
+            .default(0)
+            .help("noise seed; each frame draws from (seed, frame id)"),
+    )
+    .input(PortContract::new("radar_depth").dtype(DType::F32).shape(vec![
+        Dim::Symbol("H".into()),
+        Dim::Symbol("W".into()),
+    ]))
+    .input(
+        PortContract::new("guidance")
+            .dtype(DType::F32)
+            .shape(vec![Dim::Symbol("K".into())])
+            .optional(),
+    )
+    .output(PortContract::new("depth").same_as("radar_depth"));
+    run_node(contract, |ctx| {
+        let dir = ctx.graph().dir().join(ctx.param::<String>("models")?);
+        let steps: usize = ctx.param("steps")?;
+        let seed: u64 = ctx.param("seed")?;
+        let mut diffusion = DepthDiffusion::load(&ModelFiles::in_dir(&dir), steps)
+            .map_err(|e| Error::Contract(e.to_string()))?;
+        let [h, w] = diffusion.depth_shape();
+        ctx.expect_input_shape("radar_depth", &[h, w])?;
+        let guided = ctx.upstream("guidance").is_some();
+        if guided {
+            ctx.expect_input_shape("guidance", &[diffusion.guidance_len()])?;
+        }
+        tracing::info!(
+            "{} DDIM steps at timesteps {:?}; {}",
+            steps,
+            diffusion.timesteps(),
+            if guided { "RGB-guided" } else { "radar only" }
+        );
+        let out = ctx.output("depth")?;
+        let mut inputs = ctx.inputs()?;
+        let mut refined = vec![0.0f32; h * w];
+        while let Some(set) = inputs.recv()? {
+            let radar = set.get("radar_depth")?;
+            // A camera frame that never arrived (align policy `partial`) means radar-only
+            // diffusion for this frame, the path the guidance branch is trained to fall back to.
+            let guidance = match set.try_get("guidance") {
+                Some(g) => Some(g.as_slice::<f32>()?),
+                None => None,
+            };
+            let frame_seed = seed ^ set.frame_id().wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            diffusion
+                .refine(radar.as_slice::<f32>()?, guidance, frame_seed, &mut refined)
+                .map_err(|e| Error::Contract(e.to_string()))?;
+            let mut meta = set.meta();
+            if guided && guidance.is_none() {
+                meta.flags |= flags::DEGRADED;
+            }
+            out.publish_slice(meta, radar.shape(), &refined)?;
+        }
+        Ok(())
+    })
+}
