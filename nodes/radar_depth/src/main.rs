@@ -1,0 +1,63 @@
+//! `gradeflow-radar-depth`: GRADE Stage 1. The `fft` node's spectrum in, coarse metric depth
+//! (float32 metres, REP 118) out, through any ONNX model with the contract of
+//! `docs/models.md` (`spectrum` `[1, …spectrum shape]` → `depth` `[1, 1, H, W]`).
+
+use gradeflow_core::prelude::*;
+use gradeflow_onnx::Model;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-radar-depth",
+        "4D radar spectrum → coarse metric depth (GRADE Stage 1, ONNX)",
+    )
+    .param(
+        ParamContract::path("model")
+            .default("models/grade-sim/radar_depth.onnx")
+            .help("ONNX model: `spectrum` [1, D, E, A, R, 2] → `depth` [1, 1, H, W] in metres"),
+    )
+    .input(PortContract::new("spectrum").dtype(DType::F32))
+    .output(
+        PortContract::new("depth")
+            .dtype(DType::F32)
+            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
+    );
+    run_node(contract, |ctx| {
+        let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
+        let contract_error = |e: gradeflow_onnx::OnnxError| Error::Contract(e.to_string());
+        let mut model = Model::load(&path).map_err(contract_error)?;
+        let input = model
+            .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])
+            .map_err(contract_error)?
+            .clone();
+        let output = model
+            .expect_output("depth", &[Some(1), Some(1), None, None])
+            .map_err(contract_error)?
+            .clone();
+        ctx.expect_input_shape("spectrum", &input.shape[1..])?;
+        ctx.expect_output_shape("depth", &output.shape[2..])?;
+        let shape: Vec<u64> = output.shape[2..].iter().map(|&d| d as u64).collect();
+        let out = ctx.output("depth")?;
+        let mut inputs = ctx.inputs()?;
+        let mut non_finite_frames = 0u64;
+        while let Some(set) = inputs.recv()? {
+            let spectrum = set.get("spectrum")?;
+            let depth = model
+                .run(&[spectrum.as_slice::<f32>()?])
+                .map_err(contract_error)?
+                .swap_remove(0);
+            let mut meta = set.meta();
+            // The contract promises dense depth; a model that breaks it is flagged, not hidden.
+            if depth.iter().any(|d| !d.is_finite()) {
+                non_finite_frames += 1;
+                meta.flags |= flags::DEGRADED;
+                tracing::warn!(
+                    "frame {}: the model returned non-finite depth ({non_finite_frames} frames so far)",
+                    set.frame_id()
+                );
+            }
+            out.publish_slice(meta, &shape, &depth)?;
+        }
+        Ok(())
+    })
+}

@@ -1,0 +1,30 @@
+//! The camera image as the learned models take it.
+
+/// An sRGB `[H, W, 3]` u8 image to float32 `[3, H, W]` in [0, 1] (the models' `rgb` input).
+pub fn rgb_to_chw(rgb: &[u8], dst: &mut [f32]) {
+    let pixels = rgb.len() / 3;
+    assert_eq!(dst.len(), rgb.len());
+    let (r, rest) = dst.split_at_mut(pixels);
+    let (g, b) = rest.split_at_mut(pixels);
+    for (i, px) in rgb.chunks_exact(3).enumerate() {
+        r[i] = px[0] as f32 / 255.0;
+        g[i] = px[1] as f32 / 255.0;
+        b[i] = px[2] as f32 / 255.0;
+    }
+}
+
+/// `[H, W]` of a `[1, 3, H, W]` model input.
+pub fn image_size(shape: &[usize]) -> [usize; 2] {
+    [shape[2], shape[3]]
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn planes_are_split_and_scaled() {
+        let rgb = [255u8, 0, 51, 0, 255, 102];
+        let mut chw = [0.0f32; 6];
+        super::rgb_to_chw(&rgb, &mut chw);
+        assert_eq!(chw, [1.0, 0.0, 0.0, 1.0, 0.2, 0.4]);
+    }
+}

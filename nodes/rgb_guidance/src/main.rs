@@ -1,0 +1,72 @@
+//! `gradeflow-rgb-guidance`: GRADE's visual branch. The camera image (clear, smoky or blank)
+//! through a ControlNet-style pixel-space encoder whose zero-initialised output convolutions
+//! give the residuals the diffusion U-Net adds to its mid and decoder blocks. It runs once per
+//! frame, in parallel with the radar path. The residuals are published as one flat tensor
+//! (the model's `guidance_*` outputs concatenated in order; `docs/models.md`).
+
+use gradeflow_core::prelude::*;
+use gradeflow_onnx::Model;
+use gradeflow_rgb_guidance::{image_size, rgb_to_chw};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-rgb-guidance",
+        "RGB → ControlNet-style guidance residuals for the diffusion U-Net (ONNX)",
+    )
+    .param(
+        ParamContract::path("model")
+            .default("models/grade-sim/rgb_guidance.onnx")
+            .help("ONNX model: `rgb` [1, 3, H, W] in [0, 1] → `guidance_*` tensors"),
+    )
+    .input(PortContract::new("rgb").dtype(DType::U8).shape(vec![
+        Dim::Symbol("H".into()),
+        Dim::Symbol("W".into()),
+        Dim::Fixed(3),
+    ]))
+    .output(
+        PortContract::new("features")
+            .dtype(DType::F32)
+            .shape(vec![Dim::Symbol("K".into())]),
+    );
+    run_node(contract, |ctx| {
+        let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
+        let contract_error = |e: gradeflow_onnx::OnnxError| Error::Contract(e.to_string());
+        let mut model = Model::load(&path).map_err(contract_error)?;
+        let input = model
+            .expect_input("rgb", &[Some(1), Some(3), None, None])
+            .map_err(contract_error)?
+            .clone();
+        if let Some(bad) = model
+            .outputs()
+            .iter()
+            .find(|o| !o.name.starts_with("guidance_"))
+        {
+            return Err(Error::Contract(
+                model
+                    .error(format!("output {bad} is not a `guidance_*` tensor"))
+                    .to_string(),
+            ));
+        }
+        let k: usize = model.outputs().iter().map(|o| o.len()).sum();
+        let [h, w] = image_size(&input.shape);
+        ctx.expect_input_shape("rgb", &[h, w, 3])?;
+        ctx.expect_output_shape("features", &[k])?;
+        let out = ctx.output("features")?;
+        let mut inputs = ctx.inputs()?;
+        let mut chw = vec![0.0f32; 3 * h * w];
+        while let Some(set) = inputs.recv()? {
+            let rgb = set.get("rgb")?;
+            rgb_to_chw(rgb.as_slice::<u8>()?, &mut chw);
+            let features = model.run(&[&chw]).map_err(contract_error)?;
+            out.publish_typed::<f32>(set.meta(), &[k as u64], |dst| {
+                let mut offset = 0;
+                for f in &features {
+                    dst[offset..offset + f.len()].copy_from_slice(f);
+                    offset += f.len();
+                }
+            })?;
+        }
+        Ok(())
+    })
+}
