@@ -1,0 +1,242 @@
+//! GRADE's depth metrics (§5 of the paper), per frame, on pixels with ground truth only.
+//!
+//! - MAE (m) and AbsRel.
+//! - SSIM (Wang et al. 2004: 11 × 11 Gaussian window, σ = 1.5, K1 = 0.01, K2 = 0.03) on
+//!   depths normalised to [0, 1] by the metric range, with scikit-image's boundary handling.
+//! - Gradient error (DA3): mean L1 difference of horizontal and vertical finite differences
+//!   of the normalised depths, over pixel pairs that both have ground truth.
+//! - Chamfer distance (m², the sum of the two mean squared nearest-neighbour distances) and
+//!   Modified Hausdorff distance (m, the larger mean directed nearest-neighbour distance)
+//!   between the back-projected clouds (every second pixel per axis by default), with k-d
+//!   trees.
+//! - LPIPS through an ONNX network when one is configured ([`lpips`]); otherwise absent.
+//!
+//! Frames a metric cannot honestly describe are flagged, never zeroed: no ground truth,
+//! predictions with missing (non-finite) pixels, constant predictions.
+
+pub mod cloud;
+pub mod lpips;
+pub mod ssim;
+pub mod summary;
+
+use serde::{Deserialize, Serialize};
+
+/// `[fx, fy, cx, cy]` in pixels, the camera's `intrinsics` tensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+}
+
+impl Intrinsics {
+    pub fn from_slice(k: &[f32]) -> Option<Self> {
+        match *k {
+            [fx, fy, cx, cy] if fx > 0.0 && fy > 0.0 => Some(Intrinsics { fx, fy, cx, cy }),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct MetricsConfig {
+    /// Upper end of the [0, max] range that SSIM and GE normalise by, and the depth a
+    /// missing prediction pixel counts as ("nothing within range").
+    pub max_depth_m: f32,
+    /// CD and MHD use the pixels of every `cloud_stride`-th row and column: at 2, a
+    /// 128 × 256 frame gives clouds of up to 8,192 points, which keeps all metrics of a
+    /// frame within the node's budget (the spacing adds about (stride · z / f)² / 4 to CD).
+    pub cloud_stride: usize,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        MetricsConfig {
+            // The GRT-indoor radar's maximum range.
+            max_depth_m: 11.18,
+            cloud_stride: 2,
+        }
+    }
+}
+
+/// Why a frame's metrics need care. Serialised as the list of flags in a result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Flag {
+    /// No pixel has ground truth: no metric exists.
+    NoGroundTruth,
+    /// Every prediction pixel with ground truth is missing (NaN or infinite).
+    EmptyPrediction,
+    /// Some prediction pixels with ground truth are missing; they count as `max_depth_m`.
+    MissingPixels,
+    /// The prediction has one value everywhere (its SSIM and GE say little).
+    ConstantPrediction,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct FrameMetrics {
+    pub valid_pixels: usize,
+    pub missing_pixels: usize,
+    #[serde(rename = "MAE")]
+    pub mae: Option<f64>,
+    #[serde(rename = "AbsRel")]
+    pub abs_rel: Option<f64>,
+    #[serde(rename = "SSIM")]
+    pub ssim: Option<f64>,
+    #[serde(rename = "LPIPS")]
+    pub lpips: Option<f64>,
+    #[serde(rename = "CD")]
+    pub chamfer: Option<f64>,
+    #[serde(rename = "MHD")]
+    pub mhd: Option<f64>,
+    #[serde(rename = "GE")]
+    pub gradient_error: Option<f64>,
+    pub flags: Vec<Flag>,
+}
+
+/// All metrics except LPIPS (see [`lpips::Lpips`]) of one `[h, w]` frame. `gt` is NaN where
+/// there is no ground truth (REP 118); `pred` may be NaN where a method gives no estimate.
+pub fn evaluate(
+    pred: &[f32],
+    gt: &[f32],
+    [h, w]: [usize; 2],
+    k: Intrinsics,
+    config: &MetricsConfig,
+) -> FrameMetrics {
+    assert_eq!(pred.len(), h * w, "prediction size");
+    assert_eq!(gt.len(), h * w, "ground truth size");
+    let mut m = FrameMetrics::default();
+    let valid: Vec<bool> = gt.iter().map(|g| g.is_finite() && *g > 0.0).collect();
+    m.valid_pixels = valid.iter().filter(|&&v| v).count();
+    if m.valid_pixels == 0 {
+        m.flags.push(Flag::NoGroundTruth);
+        return m;
+    }
+    let filled: Vec<f32> = pred
+        .iter()
+        .map(|&p| if p.is_finite() { p } else { config.max_depth_m })
+        .collect();
+    m.missing_pixels = pred
+        .iter()
+        .zip(&valid)
+        .filter(|(p, v)| **v && !p.is_finite())
+        .count();
+    if m.missing_pixels == m.valid_pixels {
+        m.flags.push(Flag::EmptyPrediction);
+    } else if m.missing_pixels > 0 {
+        m.flags.push(Flag::MissingPixels);
+    }
+    let (lo, hi) = pred
+        .iter()
+        .filter(|p| p.is_finite())
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        });
+    if m.missing_pixels < m.valid_pixels && lo == hi {
+        m.flags.push(Flag::ConstantPrediction);
+    }
+
+    let (mut abs, mut rel) = (0.0f64, 0.0f64);
+    for ((&p, &g), &v) in filled.iter().zip(gt).zip(&valid) {
+        if v {
+            let e = (p as f64 - g as f64).abs();
+            abs += e;
+            rel += e / g as f64;
+        }
+    }
+    let n = m.valid_pixels as f64;
+    m.mae = Some(abs / n);
+    m.abs_rel = Some(rel / n);
+
+    // Normalised depths; pixels without ground truth read as far in both images, so they
+    // agree there and only border the valid region.
+    let norm = |d: f32| (d / config.max_depth_m).clamp(0.0, 1.0) as f64;
+    let pn: Vec<f64> = filled
+        .iter()
+        .zip(&valid)
+        .map(|(&p, &v)| if v { norm(p) } else { 1.0 })
+        .collect();
+    let gn: Vec<f64> = gt
+        .iter()
+        .zip(&valid)
+        .map(|(&g, &v)| if v { norm(g) } else { 1.0 })
+        .collect();
+    m.ssim = ssim::masked_mean(&ssim::ssim_map(&pn, &gn, h, w), &valid, h, w);
+    m.gradient_error = gradient_error(&pn, &gn, &valid, h, w);
+
+    let pred_cloud = cloud::back_project(&filled, &valid, [h, w], config.cloud_stride, k);
+    let gt_cloud = cloud::back_project(gt, &valid, [h, w], config.cloud_stride, k);
+    if pred_cloud.is_empty() {
+        return m;
+    }
+    let d = cloud::CloudDistances::between(&pred_cloud, &gt_cloud);
+    m.chamfer = Some(d.chamfer());
+    m.mhd = Some(d.modified_hausdorff());
+    m
+}
+
+/// Mean |Δp − Δg| over horizontal and vertical neighbour pairs that both have ground truth.
+pub fn gradient_error(p: &[f64], g: &[f64], valid: &[bool], h: usize, w: usize) -> Option<f64> {
+    let (mut sum, mut count) = (0.0, 0usize);
+    let mut pair = |a: usize, b: usize| {
+        if valid[a] && valid[b] {
+            sum += ((p[b] - p[a]) - (g[b] - g[a])).abs();
+            count += 1;
+        }
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if x + 1 < w {
+                pair(i, i + 1);
+            }
+            if y + 1 < h {
+                pair(i, i + w);
+            }
+        }
+    }
+    (count > 0).then(|| sum / count as f64)
+}
+
+/// The smoke strata of the paper, from the IR particle reading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Condition {
+    Clear,
+    Light,
+    Medium,
+    Heavy,
+}
+
+impl Condition {
+    pub const ALL: [Condition; 4] = [
+        Condition::Clear,
+        Condition::Light,
+        Condition::Medium,
+        Condition::Heavy,
+    ];
+
+    /// `ir` is the MAX30105-style reading (the camera's `smoke[0]`); clear air reads its
+    /// baseline (400 in the simulator), `clear_below` separates it from light smoke.
+    pub fn from_ir(ir: f32, clear_below: f32) -> Condition {
+        if ir < clear_below {
+            Condition::Clear
+        } else if ir < 2000.0 {
+            Condition::Light
+        } else if ir < 4000.0 {
+            Condition::Medium
+        } else {
+            Condition::Heavy
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Condition::Clear => "clear",
+            Condition::Light => "light",
+            Condition::Medium => "medium",
+            Condition::Heavy => "heavy",
+        }
+    }
+}

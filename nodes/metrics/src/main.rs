@@ -1,0 +1,286 @@
+//! `gradeflow-metrics`: scores every connected depth prediction against the camera's ground
+//! truth, per frame, and keeps running medians with IQR per method and smoke condition.
+//!
+//! Inputs: `depth` (ground truth), `intrinsics`, optional `smoke` (the IR reading sets the
+//! condition), and any number of predictions — every other input, named after the method.
+//! Output `metrics`: one JSON document per frame (UTF-8 bytes): the frame's metrics per
+//! method, its condition, and the running medians of its condition.
+
+use gradeflow_core::prelude::*;
+use gradeflow_metrics::lpips::Lpips;
+use gradeflow_metrics::summary::{Group, Summary};
+use gradeflow_metrics::{Condition, FrameMetrics, Intrinsics, MetricsConfig, evaluate};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+const RESERVED: [&str; 3] = ["depth", "intrinsics", "smoke"];
+const LOG_EVERY: Duration = Duration::from_secs(5);
+
+#[derive(Serialize)]
+struct FrameReport<'a> {
+    frame: u64,
+    condition: &'static str,
+    ir: Option<f32>,
+    beta: Option<f32>,
+    methods: &'a BTreeMap<String, FrameMetrics>,
+    running: BTreeMap<&'a str, BTreeMap<&'static str, gradeflow_metrics::summary::GroupSummary>>,
+}
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-metrics",
+        "MAE, AbsRel, SSIM, LPIPS, CD, MHD and GE of each prediction, per smoke condition",
+    )
+    .any_inputs()
+    .param(
+        ParamContract::float("max_depth_m")
+            .default(11.18)
+            .help("SSIM/GE normalise by [0, max]; a missing prediction pixel counts as max"),
+    )
+    .param(
+        ParamContract::int("cloud_stride")
+            .default(2)
+            .help("CD and MHD back-project every n-th row and column"),
+    )
+    .param(
+        ParamContract::float("clear_below_ir")
+            .default(500.0)
+            .help("IR readings below this are clear air (the simulator's baseline is 400)"),
+    )
+    .param(ParamContract::string("lpips").default("").help(
+        "LPIPS ONNX network (inputs in0, in1 [1, 3, H, W] in [-1, 1]); empty: LPIPS unavailable",
+    ))
+    .param(ParamContract::string("frames").default("").help(
+        "append every frame's document to this JSON-lines file (what `gradeflow eval` reads)",
+    ))
+    .param(
+        ParamContract::string("report")
+            .default("")
+            .help("write the final medians and IQRs per method and condition to this JSON file"),
+    )
+    .output(
+        PortContract::new("metrics")
+            .dtype(DType::U8)
+            .shape(vec![Dim::Symbol("N".into())]),
+    );
+    run_node(contract, |ctx| {
+        let config = MetricsConfig {
+            max_depth_m: ctx.param::<f64>("max_depth_m")? as f32,
+            cloud_stride: ctx.param::<usize>("cloud_stride")?.max(1),
+        };
+        let clear_below = ctx.param::<f64>("clear_below_ir")? as f32;
+        let report_path: String = ctx.param("report")?;
+        let frames_path: String = ctx.param("frames")?;
+        let mut frames_out = if frames_path.is_empty() {
+            None
+        } else {
+            let file = std::fs::File::create(&frames_path).map_err(|e| Error::Param {
+                name: "frames".into(),
+                message: format!("cannot create {frames_path}: {e}"),
+            })?;
+            Some(std::io::LineWriter::new(file))
+        };
+        let lpips_path: String = ctx.param("lpips")?;
+        let mut lpips = if lpips_path.is_empty() {
+            tracing::info!("no LPIPS network configured: LPIPS is reported as unavailable");
+            None
+        } else {
+            let path = ctx.graph().dir().join(&lpips_path);
+            Some(Lpips::load(&path).map_err(|e| Error::Contract(e.to_string()))?)
+        };
+        for name in ["depth", "intrinsics"] {
+            if ctx.upstream(name).is_none() {
+                return Err(Error::Contract(format!(
+                    "input `{name}` (ground truth) must be connected"
+                )));
+            }
+        }
+        let methods: Vec<String> = ctx
+            .spec()
+            .inputs
+            .keys()
+            .filter(|k| !RESERVED.contains(&k.as_str()))
+            .cloned()
+            .collect();
+        if methods.is_empty() {
+            return Err(Error::Contract(
+                "no prediction connected: connect each method's depth as an input named after it"
+                    .into(),
+            ));
+        }
+        let out = ctx.output("metrics")?;
+        let capacity = out.spec().max_bytes;
+        let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
+        let mut inputs = ctx.inputs()?;
+        let mut last_log = Instant::now();
+        while let Some(set) = inputs.recv()? {
+            let gt = set.get("depth")?;
+            let &[h, w] = gt.shape() else {
+                return Err(Error::Port(format!(
+                    "ground truth `depth` must be [H, W], got {:?}",
+                    gt.shape()
+                )));
+            };
+            let (h, w) = (h as usize, w as usize);
+            let k = Intrinsics::from_slice(set.get("intrinsics")?.as_slice::<f32>()?).ok_or_else(
+                || Error::Port("`intrinsics` must be [fx, fy, cx, cy] with fx, fy > 0".into()),
+            )?;
+            let smoke = match set.try_get("smoke") {
+                Some(s) => s.as_slice::<f32>()?,
+                None => &[],
+            };
+            let (ir, beta) = (smoke.first().copied(), smoke.get(1).copied());
+            let condition = ir.map_or(Condition::Clear, |ir| Condition::from_ir(ir, clear_below));
+            let gt = gt.as_slice::<f32>()?;
+            let mut frame = BTreeMap::new();
+            for method in &methods {
+                let Some(pred) = set.try_get(method) else {
+                    continue;
+                };
+                if pred.shape() != [h as u64, w as u64] {
+                    return Err(Error::Port(format!(
+                        "prediction `{method}` is {:?}, the ground truth [{h}, {w}]",
+                        pred.shape()
+                    )));
+                }
+                let pred = pred.as_slice::<f32>()?;
+                let mut m = evaluate(pred, gt, [h, w], k, &config);
+                if let Some(lp) = lpips.as_mut() {
+                    m.lpips = lpips_of(lp, pred, gt, [h, w], &config)
+                        .map_err(|e| Error::Contract(e.to_string()))?;
+                }
+                summaries
+                    .entry(method.clone())
+                    .or_default()
+                    .add(condition, &m);
+                frame.insert(method.clone(), m);
+            }
+            let running = summaries
+                .iter()
+                .map(|(name, s)| {
+                    let groups = [Group::All, group_of(condition)]
+                        .into_iter()
+                        .map(|g| (g.name(), s.group(g)))
+                        .collect();
+                    (name.as_str(), groups)
+                })
+                .collect();
+            let report = FrameReport {
+                frame: set.frame_id(),
+                condition: condition.name(),
+                ir,
+                beta,
+                methods: &frame,
+                running,
+            };
+            let json = serde_json::to_vec(&report).expect("metrics serialise");
+            if capacity.is_some_and(|c| json.len() > c) {
+                return Err(Error::Port(format!(
+                    "a metrics document of {} bytes exceeds the output's max_bytes {}",
+                    json.len(),
+                    capacity.unwrap_or_default()
+                )));
+            }
+            out.publish(set.meta(), &[json.len() as u64], |buf| {
+                buf.copy_from_slice(&json)
+            })?;
+            if let Some(f) = frames_out.as_mut() {
+                // Without the running medians: eval recomputes them from all frames.
+                let line = serde_json::json!({
+                    "frame": report.frame,
+                    "condition": report.condition,
+                    "ir": ir,
+                    "beta": beta,
+                    "methods": report.methods,
+                });
+                writeln!(f, "{line}").map_err(|e| Error::Param {
+                    name: "frames".into(),
+                    message: format!("cannot write {frames_path}: {e}"),
+                })?;
+            }
+            if last_log.elapsed() >= LOG_EVERY {
+                last_log = Instant::now();
+                log_medians(&summaries);
+            }
+        }
+        log_medians(&summaries);
+        if !report_path.is_empty() {
+            write_report(&report_path, &summaries)?;
+        }
+        Ok(())
+    })
+}
+
+fn group_of(c: Condition) -> Group {
+    match c {
+        Condition::Clear => Group::Clear,
+        Condition::Light => Group::Light,
+        Condition::Medium => Group::Medium,
+        Condition::Heavy => Group::Heavy,
+    }
+}
+
+fn lpips_of(
+    lp: &mut Lpips,
+    pred: &[f32],
+    gt: &[f32],
+    size: [usize; 2],
+    config: &MetricsConfig,
+) -> Result<Option<f64>, gradeflow_onnx::OnnxError> {
+    if lp.size() != size {
+        return Ok(None);
+    }
+    let norm = |d: f32, g: f32| {
+        if g.is_finite() && g > 0.0 {
+            let d = if d.is_finite() { d } else { config.max_depth_m };
+            (d / config.max_depth_m).clamp(0.0, 1.0) as f64
+        } else {
+            1.0
+        }
+    };
+    let p: Vec<f64> = pred.iter().zip(gt).map(|(&p, &g)| norm(p, g)).collect();
+    let g: Vec<f64> = gt.iter().map(|&g| norm(g, g)).collect();
+    lp.distance(&p, &g).map(Some)
+}
+
+fn log_medians(summaries: &BTreeMap<String, Summary>) {
+    for (name, s) in summaries {
+        let all = s.group(Group::All);
+        let median = |k: &str| {
+            all.metrics
+                .get(k)
+                .copied()
+                .flatten()
+                .map_or("n/a".to_string(), |q| format!("{:.3}", q.median))
+        };
+        tracing::info!(
+            "{name}: {} frames ({} flagged), median MAE {} m, SSIM {}, CD {} m², GE {}",
+            s.frames(),
+            s.flagged(),
+            median("MAE"),
+            median("SSIM"),
+            median("CD"),
+            median("GE")
+        );
+    }
+}
+
+fn write_report(path: &str, summaries: &BTreeMap<String, Summary>) -> Result<()> {
+    let report: BTreeMap<&str, BTreeMap<&str, _>> = summaries
+        .iter()
+        .map(|(name, s)| {
+            (
+                name.as_str(),
+                s.groups().into_iter().map(|(g, v)| (g.name(), v)).collect(),
+            )
+        })
+        .collect();
+    let json = serde_json::to_string_pretty(&report).expect("report serialises");
+    std::fs::write(path, json).map_err(|e| Error::Param {
+        name: "report".into(),
+        message: format!("cannot write {path}: {e}"),
+    })
+}
