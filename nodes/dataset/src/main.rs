@@ -1,0 +1,129 @@
+//! `gradeflow-dataset`: replays a `gradeflow simulate` split as a graph source, so a graph —
+//! `gradeflow eval` above all — sees exactly the held-out frames a model card was scored on.
+//!
+//! Each output the graph declares is read from its array: `spectrum` (radar.npy written with
+//! `--radar spectrum`), `raw` (radar.npy of int16 IIQQ frames, as the radar node publishes
+//! them), `rgb`, `clear`, `depth`, `intrinsics`, `smoke`. Frame ids are dataset indices.
+
+use gradeflow_core::prelude::*;
+use gradeflow_dataset::FrameArray;
+use gradeflow_fft::{Complex32, iq_from_iiqq_into};
+use std::process::ExitCode;
+
+/// (output, file, numpy dtype, our dtype)
+const ARRAYS: [(&str, &str, &str, DType); 7] = [
+    ("spectrum", "radar.npy", "<f4", DType::F32),
+    ("raw", "radar.npy", "<i2", DType::C32),
+    ("rgb", "rgb.npy", "|u1", DType::U8),
+    ("clear", "clear.npy", "|u1", DType::U8),
+    ("depth", "depth.npy", "<f4", DType::F32),
+    ("intrinsics", "intrinsics.npy", "<f4", DType::F32),
+    ("smoke", "smoke.npy", "<f4", DType::F32),
+];
+
+fn main() -> ExitCode {
+    let mut contract = Contract::new(
+        "gradeflow-dataset",
+        "replays a `gradeflow simulate` split (.npy) frame by frame",
+    )
+    .param(
+        ParamContract::path("path")
+            .required()
+            .help("the split's directory (meta.json and the .npy arrays)"),
+    )
+    .param(
+        ParamContract::int("start")
+            .default(0)
+            .help("first frame index"),
+    )
+    .param(
+        ParamContract::int("frames")
+            .default(0)
+            .help("frames to replay (0: to the end)"),
+    )
+    .param(
+        ParamContract::float("rate_hz")
+            .default(0.0)
+            .help("0: as fast as the consumers take them (use lossless inputs)"),
+    )
+    .param(ParamContract::bool("loop").default(false));
+    for (name, _, _, dtype) in ARRAYS {
+        contract = contract.output(PortContract::new(name).dtype(dtype).optional());
+    }
+    run_node(contract, |ctx| {
+        let dir = ctx.graph().dir().join(ctx.param::<String>("path")?);
+        let start: u64 = ctx.param("start")?;
+        let limit: u64 = ctx.param("frames")?;
+        let rate: f64 = ctx.param("rate_hz")?;
+        let looping: bool = ctx.param("loop")?;
+        let data_error = |e: gradeflow_dataset::DatasetError| Error::Contract(e.to_string());
+        let mut streams = Vec::new();
+        for (name, file, descr, _) in ARRAYS {
+            if !ctx.spec().outputs.contains_key(name) {
+                continue;
+            }
+            let array = FrameArray::open(&dir.join(file)).map_err(data_error)?;
+            if array.descr() != descr {
+                return Err(Error::Contract(format!(
+                    "output `{name}` needs {file} of {descr}, it holds {}",
+                    array.descr()
+                )));
+            }
+            let mut shape = array.frame_shape().to_vec();
+            if name == "raw" {
+                // IIQQ int16 lanes → complex: the last axis halves.
+                *shape.last_mut().unwrap() /= 2;
+            }
+            let want: Vec<usize> = shape.iter().map(|&d| d as usize).collect();
+            ctx.expect_output_shape(name, &want)?;
+            streams.push((name, array, shape, ctx.output(name)?));
+        }
+        let Some(total) = streams.iter().map(|s| s.1.frames()).min() else {
+            return Err(Error::Contract(
+                "the graph declares none of this node's outputs".into(),
+            ));
+        };
+        if start >= total {
+            return Err(Error::Param {
+                name: "start".into(),
+                message: format!("{start} is past the split's {total} frames"),
+            });
+        }
+        let count = if limit == 0 {
+            total - start
+        } else {
+            limit.min(total - start)
+        };
+        let period = if rate > 0.0 { 1.0 / rate } else { 0.0 };
+        let times: Vec<f64> = (0..count).map(|i| i as f64 * period).collect();
+        let mut clock =
+            ctx.replay_clock(times, period, if rate > 0.0 { 1.0 } else { 0.0 }, looping);
+        let mut iiqq: Vec<i16> = Vec::new();
+        while let Some((frame, index)) = ctx.next_record(&mut clock) {
+            let meta = FrameMeta::acquired_now(frame);
+            let i = start + index as u64;
+            for (name, array, shape, out) in &streams {
+                let mut read = Ok(());
+                if *name == "raw" {
+                    iiqq.resize(array.frame_bytes() / 2, 0);
+                    array
+                        .read(i, bytemuck::cast_slice_mut(&mut iiqq))
+                        .map_err(data_error)?;
+                    out.publish_typed::<Complex32>(meta, shape, |dst| {
+                        read = iq_from_iiqq_into(&iiqq, dst)
+                            .map_err(|e| Error::Contract(e.to_string()));
+                    })?;
+                } else {
+                    out.publish(meta, shape, |buf| {
+                        read = array.read(i, buf).map_err(data_error)
+                    })?;
+                }
+                read?;
+            }
+        }
+        for (_, _, _, out) in &streams {
+            out.finish()?;
+        }
+        Ok(())
+    })
+}
