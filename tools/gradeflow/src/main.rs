@@ -1,6 +1,7 @@
 //! `gradeflow`: check, draw, run and benchmark dataflow graphs.
 
 mod bench;
+mod eval;
 mod fake_dca1000;
 mod simulate;
 mod spectrum;
@@ -56,6 +57,8 @@ enum Cmd {
     },
     /// Write a simulated dataset (radar, RGB with and without smoke, depth, smoke readings).
     Simulate(simulate::SimulateArgs),
+    /// Score every method of an evaluation graph on a held-out split: tables and plots.
+    Eval(eval::EvalArgs),
     /// Convert a raw capture (.bin, red-rover directory, simulated radar.npy) to the fft node's spectrum.
     Spectrum(spectrum::SpectrumArgs),
     /// Stream simulated frames to a capture like a DCA1000 would, optionally with faults.
@@ -140,6 +143,7 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
             })
         }
         Cmd::Simulate(args) => simulate::run(args),
+        Cmd::Eval(args) => eval::run(args),
         Cmd::Spectrum(args) => spectrum::run(args),
         Cmd::FakeDca1000(args) => fake_dca1000::run(args),
         Cmd::Bench { what } => bench::run(what),

@@ -1,0 +1,550 @@
+//! `gradeflow eval`: run an evaluation graph over a held-out split and turn the metrics
+//! node's per-frame results into the paper's tables (Markdown and CSV) and plots (PNG and
+//! SVG): the CDF of each metric per method, and each metric against smoke density.
+
+use anyhow::{Context, Result, bail};
+use gradeflow_core::graph::{Graph, check};
+use gradeflow_core::supervisor::{self, Outcome, RunOptions};
+use gradeflow_metrics::Condition;
+use gradeflow_metrics::summary::{Group, METRICS, Quartiles};
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// The evaluation graph: a dataset source, the methods, and a metrics node whose inputs
+    /// name the methods.
+    #[arg(long, default_value = "graphs/eval.toml")]
+    graph: PathBuf,
+    /// The held-out split (a `gradeflow simulate` directory); replaces the path of the
+    /// graph's dataset node.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Where the tables, plots, per-frame results and run summary go.
+    #[arg(long, default_value = "eval")]
+    out: PathBuf,
+    /// Evaluate only the first N frames.
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Tabulate and plot an earlier run's `frames.jsonl` without running the graph.
+    #[arg(long)]
+    from_frames: Option<PathBuf>,
+}
+
+#[derive(Deserialize)]
+struct FrameLine {
+    condition: Condition,
+    beta: Option<f64>,
+    methods: BTreeMap<String, BTreeMap<String, serde_json::Value>>,
+}
+
+/// Every frame's value of every metric, per method.
+#[derive(Default)]
+struct Results {
+    /// Methods in the order the metrics node lists them.
+    methods: Vec<String>,
+    /// (method, condition, β, [metric values]).
+    rows: Vec<(usize, Condition, f64, [Option<f64>; 7])>,
+}
+
+pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let out = args.out.canonicalize()?;
+    let frames_path = match &args.from_frames {
+        Some(p) => p.clone(),
+        None => {
+            let path = out.join("frames.jsonl");
+            run_graph(&args, &out, &path)?;
+            path
+        }
+    };
+    let results = read_frames(&frames_path)?;
+    if results.rows.is_empty() {
+        bail!("{}: no frames were scored", frames_path.display());
+    }
+    let (csv, markdown) = tables(&results);
+    std::fs::write(out.join("table.csv"), &csv)?;
+    std::fs::write(out.join("table.md"), &markdown)?;
+    plots(&results, &out)?;
+    println!("{markdown}");
+    println!(
+        "{} frames × {} methods; tables and plots in {}",
+        results.rows.len() / results.methods.len().max(1),
+        results.methods.len(),
+        out.display()
+    );
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// Point the graph at the split and the output files, run it with a progress bar.
+fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(&args.graph)
+        .with_context(|| format!("cannot read {}", args.graph.display()))?;
+    let mut doc: toml::Table = toml::from_str(&text).with_context(|| {
+        format!(
+            "{}: invalid TOML (run `gradeflow check` on it)",
+            args.graph.display()
+        )
+    })?;
+    let nodes = doc
+        .get_mut("node")
+        .and_then(|n| n.as_array_mut())
+        .with_context(|| format!("{}: no [[node]]", args.graph.display()))?;
+    let (mut sources, mut scorers) = (0, 0);
+    let mut split_dir = None;
+    for node in nodes.iter_mut().filter_map(|n| n.as_table_mut()) {
+        let exec = node
+            .get("exec")
+            .and_then(|e| e.as_str())
+            .unwrap_or_default()
+            .to_string();
+        let params = node
+            .entry("params")
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .context("`params` must be a table")?;
+        match exec.as_str() {
+            "gradeflow-dataset" => {
+                sources += 1;
+                if let Some(d) = &args.data {
+                    let d = d
+                        .canonicalize()
+                        .with_context(|| format!("{}", d.display()))?;
+                    params.insert("path".into(), d.display().to_string().into());
+                }
+                split_dir = params
+                    .get("path")
+                    .and_then(|p| p.as_str())
+                    .map(PathBuf::from);
+            }
+            "gradeflow-metrics" => {
+                scorers += 1;
+                params.insert("frames".into(), frames_path.display().to_string().into());
+                params.insert(
+                    "report".into(),
+                    out.join("report.json").display().to_string().into(),
+                );
+            }
+            _ => {}
+        }
+    }
+    if sources != 1 || scorers != 1 {
+        bail!(
+            "{}: an evaluation graph needs one gradeflow-dataset and one gradeflow-metrics node (found {sources} and {scorers})",
+            args.graph.display()
+        );
+    }
+    // Written next to the original so its relative paths (models, data) still resolve.
+    let dir = args.graph.parent().unwrap_or(Path::new("."));
+    let tmp = dir.join(format!(".eval-{}.toml", std::process::id()));
+    std::fs::write(&tmp, toml::to_string(&doc)?)?;
+    let graph = Graph::load(&tmp);
+    let result = (|| -> Result<()> {
+        let graph = graph.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let env = check::check_environment(&graph);
+        if env.has_errors() {
+            bail!("{env}");
+        }
+        let split = split_dir.map(|p| graph.dir().join(p));
+        let total = match (&split, args.frames) {
+            (_, Some(n)) => n,
+            (Some(d), None) => gradeflow_dataset::FrameArray::open(&d.join("depth.npy"))?.frames(),
+            (None, None) => 0,
+        };
+        let opts = RunOptions {
+            max_frames: args.frames,
+            status_interval: None,
+            ..RunOptions::default()
+        };
+        let bar = ProgressBar::new(total).with_style(
+            ProgressStyle::with_template(
+                "{spinner} scoring [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        let started = Instant::now();
+        let (outcome, summary) = std::thread::scope(|s| {
+            let runner = s.spawn(|| supervisor::run(&graph, &opts));
+            while !runner.is_finished() {
+                std::thread::sleep(Duration::from_millis(250));
+                bar.set_position(count_lines(frames_path));
+            }
+            runner.join().expect("supervisor thread")
+        })?;
+        bar.finish_and_clear();
+        std::fs::write(
+            out.join("summary.json"),
+            serde_json::to_string_pretty(&summary)?,
+        )?;
+        let scored = count_lines(frames_path);
+        println!(
+            "scored {scored} frames in {:.1} s",
+            started.elapsed().as_secs_f64()
+        );
+        if let Outcome::Failed { node, reason } = outcome {
+            bail!("node {node:?} failed: {reason}");
+        }
+        if scored < total {
+            bail!(
+                "only {scored} of {total} frames were scored (see {}/summary.json)",
+                out.display()
+            );
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_file(&tmp);
+    result
+}
+
+fn count_lines(path: &Path) -> u64 {
+    std::fs::read(path).map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count() as u64)
+}
+
+fn read_frames(path: &Path) -> Result<Results> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut r = Results::default();
+    for (i, line) in text.lines().enumerate() {
+        let f: FrameLine = serde_json::from_str(line)
+            .with_context(|| format!("{}:{}: not a metrics record", path.display(), i + 1))?;
+        for (name, values) in &f.methods {
+            let m = match r.methods.iter().position(|x| x == name) {
+                Some(m) => m,
+                None => {
+                    r.methods.push(name.clone());
+                    r.methods.len() - 1
+                }
+            };
+            let v = METRICS.map(|k| values.get(k).and_then(|v| v.as_f64()));
+            r.rows.push((m, f.condition, f.beta.unwrap_or(0.0), v));
+        }
+    }
+    Ok(r)
+}
+
+fn quartiles(
+    r: &Results,
+    method: usize,
+    group: Group,
+    metric: usize,
+) -> (usize, Option<Quartiles>) {
+    let rows: Vec<_> = r
+        .rows
+        .iter()
+        .filter(|(m, c, _, _)| *m == method && group.contains(*c))
+        .collect();
+    let values: Vec<f64> = rows.iter().filter_map(|row| row.3[metric]).collect();
+    (rows.len(), Quartiles::of(&values))
+}
+
+/// One row per method and condition: the CSV the issue names, and the same as Markdown with
+/// IQRs.
+fn tables(r: &Results) -> (String, String) {
+    let mut csv = format!("method,condition,frames,{}\n", METRICS.join(","));
+    let mut md = String::from(
+        "Median per frame, interquartile range in brackets; n/a: not computed (no LPIPS network configured).\n\n",
+    );
+    let _ = writeln!(
+        md,
+        "| method | condition | frames | {} |",
+        METRICS.join(" | ")
+    );
+    let _ = writeln!(md, "|---|---|---:|{}", "---:|".repeat(METRICS.len()));
+    for (m, name) in r.methods.iter().enumerate() {
+        for g in Group::ALL {
+            let (frames, _) = quartiles(r, m, g, 0);
+            if frames == 0 {
+                continue;
+            }
+            let cells: Vec<(String, String)> = (0..METRICS.len())
+                .map(|k| match quartiles(r, m, g, k).1 {
+                    Some(q) => (
+                        format!("{:.4}", q.median),
+                        format!("{:.3} [{:.3}–{:.3}]", q.median, q.q1, q.q3),
+                    ),
+                    None => ("n/a".into(), "n/a".into()),
+                })
+                .collect();
+            let _ = writeln!(
+                csv,
+                "{name},{},{frames},{}",
+                g.name(),
+                cells
+                    .iter()
+                    .map(|c| c.0.as_str())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            );
+            let _ = writeln!(
+                md,
+                "| {name} | {} | {frames} | {} |",
+                g.name(),
+                cells
+                    .iter()
+                    .map(|c| c.1.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+        }
+    }
+    (csv, md)
+}
+
+/// Metrics that get plots, with their axis labels.
+const PLOTTED: [(usize, &str); 6] = [
+    (0, "MAE (m)"),
+    (1, "AbsRel"),
+    (2, "SSIM"),
+    (4, "Chamfer distance (m²)"),
+    (5, "Modified Hausdorff distance (m)"),
+    (6, "gradient error"),
+];
+
+fn plots(r: &Results, out: &Path) -> Result<()> {
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        include_bytes!("../assets/DejaVuSans.ttf"),
+    )
+    .map_err(|_| anyhow::anyhow!("the embedded font does not load"))?;
+    for (k, label) in PLOTTED {
+        let name = METRICS[k];
+        for ext in ["png", "svg"] {
+            let cdf = out.join(format!("cdf_{name}.{ext}"));
+            let smoke = out.join(format!("{name}_vs_smoke.{ext}"));
+            let drawn = if ext == "png" {
+                draw_cdf(
+                    BitMapBackend::new(&cdf, (800, 500)).into_drawing_area(),
+                    r,
+                    k,
+                    label,
+                )
+                .and_then(|_| {
+                    draw_vs_smoke(
+                        BitMapBackend::new(&smoke, (800, 500)).into_drawing_area(),
+                        r,
+                        k,
+                        label,
+                    )
+                })
+            } else {
+                draw_cdf(
+                    SVGBackend::new(&cdf, (800, 500)).into_drawing_area(),
+                    r,
+                    k,
+                    label,
+                )
+                .and_then(|_| {
+                    draw_vs_smoke(
+                        SVGBackend::new(&smoke, (800, 500)).into_drawing_area(),
+                        r,
+                        k,
+                        label,
+                    )
+                })
+            };
+            drawn.map_err(|e| anyhow::anyhow!("plotting {name}: {e}"))?;
+        }
+    }
+    Ok(())
+}
+
+type PlotResult = Result<(), Box<dyn std::error::Error>>;
+
+fn color(i: usize) -> RGBColor {
+    const COLORS: [RGBColor; 8] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+    ];
+    COLORS[i % COLORS.len()]
+}
+
+fn draw_cdf<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    r: &Results,
+    k: usize,
+    label: &str,
+) -> PlotResult
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let per_method: Vec<Vec<f64>> = (0..r.methods.len())
+        .map(|m| {
+            let mut v: Vec<f64> = r
+                .rows
+                .iter()
+                .filter(|row| row.0 == m)
+                .filter_map(|row| row.3[k])
+                .collect();
+            v.sort_by(f64::total_cmp);
+            v
+        })
+        .collect();
+    let all: Vec<f64> = per_method.iter().flatten().copied().collect();
+    let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+    // The 99th percentile keeps a few outliers from squashing the curves.
+    let hi = Quartiles::of(&all).map_or(1.0, |_| {
+        let mut s = all.clone();
+        s.sort_by(f64::total_cmp);
+        s[((s.len() - 1) as f64 * 0.99) as usize]
+    });
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("CDF of {label} per frame"), ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(52)
+        .build_cartesian_2d(lo..hi, 0.0..1.0)?;
+    chart
+        .configure_mesh()
+        .x_desc(label)
+        .y_desc("fraction of frames")
+        .draw()?;
+    for (m, v) in per_method.iter().enumerate() {
+        if v.is_empty() {
+            continue;
+        }
+        let n = v.len() as f64;
+        let c = color(m);
+        chart
+            .draw_series(LineSeries::new(
+                v.iter()
+                    .enumerate()
+                    .map(|(i, &x)| (x.min(hi), (i + 1) as f64 / n)),
+                c.stroke_width(2),
+            ))?
+            .label(r.methods[m].as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// β bins: clear air, then four equal bins up to the simulator's peak extinction.
+const BETA_EDGES: [f64; 5] = [0.0, 0.08, 0.16, 0.24, 0.32];
+
+fn draw_vs_smoke<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    r: &Results,
+    k: usize,
+    label: &str,
+) -> PlotResult
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let bin = |beta: f64| -> usize {
+        if beta <= 0.0 {
+            0
+        } else {
+            1 + BETA_EDGES[1..]
+                .iter()
+                .position(|&e| beta <= e)
+                .unwrap_or(BETA_EDGES.len() - 2)
+        }
+    };
+    let bins = BETA_EDGES.len();
+    let mut stats: Vec<Vec<Option<Quartiles>>> = Vec::new();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for m in 0..r.methods.len() {
+        let row: Vec<Option<Quartiles>> = (0..bins)
+            .map(|b| {
+                let v: Vec<f64> = r
+                    .rows
+                    .iter()
+                    .filter(|row| row.0 == m && bin(row.2) == b)
+                    .filter_map(|row| row.3[k])
+                    .collect();
+                Quartiles::of(&v)
+            })
+            .collect();
+        for q in row.iter().flatten() {
+            lo = lo.min(q.q1);
+            hi = hi.max(q.q3);
+        }
+        stats.push(row);
+    }
+    if !(lo.is_finite() && hi > lo) {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let pad = 0.05 * (hi - lo);
+    let labels = ["clear", "≤0.08", "0.08–0.16", "0.16–0.24", "0.24–0.32"];
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{label} against smoke density (median, IQR)"),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(52)
+        .build_cartesian_2d(-0.5..(bins as f64 - 0.5), (lo - pad)..(hi + pad))?;
+    chart
+        .configure_mesh()
+        .x_labels(bins)
+        .x_label_formatter(&|x| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+                labels[i as usize].to_string()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("mean extinction β along the view (1/m)")
+        .y_desc(label)
+        .draw()?;
+    let methods = r.methods.len() as f64;
+    for (m, row) in stats.iter().enumerate() {
+        let c = color(m);
+        let x = |b: usize| b as f64 + 0.5 * ((m as f64 + 0.5) / methods - 0.5);
+        let points: Vec<(f64, Quartiles)> = row
+            .iter()
+            .enumerate()
+            .filter_map(|(b, q)| q.map(|q| (x(b), q)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|(x, q)| (*x, q.median)),
+                c.stroke_width(2),
+            ))?
+            .label(r.methods[m].as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart.draw_series(
+            points
+                .iter()
+                .map(|(x, q)| ErrorBar::new_vertical(*x, q.q1, q.median, q.q3, c.filled(), 6)),
+        )?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
