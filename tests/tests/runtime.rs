@@ -550,7 +550,7 @@ fn ipc_bench_measures_all_three_transports() {
 }
 
 #[test]
-fn the_default_graph_runs_the_front_end_without_loss() {
+fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     let _serial = serial();
     let s = Scratch::new("default");
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -558,17 +558,44 @@ fn the_default_graph_runs_the_front_end_without_loss() {
         .unwrap();
     let text = std::fs::read_to_string(root.join("graph.toml")).unwrap();
     assert!(text.contains("name = \"default\""));
-    let graph = s.graph(&text.replace("name = \"default\"", "name = \"{name}\""));
+    let text = text
+        .replace("name = \"default\"", "name = \"{name}\"")
+        .replace("\"models/", &format!("\"{}/models/", root.display()))
+        .replace(
+            "exec = \"gradeflow-metrics\"",
+            "exec = \"gradeflow-metrics\"\nparams = { report = \"{dir}/metrics.json\" }",
+        );
+    let graph = s.graph(&text);
     let mut run = start_run(&s, &graph, &["--frames", "20"]);
     assert!(
-        wait_for(&mut run, Duration::from_secs(60)).success(),
+        wait_for(&mut run, Duration::from_secs(90)).success(),
         "{}",
         log(&s)
     );
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
-    for id in ["radar", "camera", "fft", "cfar", "sink"] {
+    for id in [
+        "radar",
+        "camera",
+        "fft",
+        "cfar",
+        "radar_depth",
+        "rgb_guidance",
+        "diffusion",
+        "metrics",
+    ] {
         assert_eq!(u(&node(&summary, id)["frames"]), 20, "{id}: {summary}");
         assert_eq!(u(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
+    }
+    let metrics = s.json("metrics.json");
+    for method in ["cfar", "radar_depth", "grade"] {
+        let all = &metrics[method]["all"];
+        assert_eq!(all["frames"], 20, "{method}: {metrics}");
+        let mae = all["metrics"]["MAE"]["median"].as_f64().unwrap();
+        assert!(mae.is_finite() && mae > 0.0, "{method}: {metrics}");
+        assert!(
+            all["metrics"]["LPIPS"].is_null(),
+            "no LPIPS network: {metrics}"
+        );
     }
 }
