@@ -267,7 +267,7 @@ mod tests {
             aligner(vec![false, false], AlignPolicy::Partial).with_required(vec![true, false]);
         let t = Instant::now();
         a.push(1, 7, 70, t);
-        a.push(0, 8, 80, t);
+        a.push(0, 8, 80, t + Duration::from_millis(10));
         let later = t + Duration::from_millis(150);
         let (set, drops) = a.next(later);
         let set = set.expect("frame 8 without its optional partner");

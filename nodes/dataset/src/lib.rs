@@ -44,7 +44,8 @@ impl FrameArray {
         let Some((&frames, frame_shape)) = shape.split_first() else {
             return Err(fail("a scalar, not a frame-major array".into()));
         };
-        let descr = header.dtype().descr();
+        // `descr` is the Python literal (`'<f4'`).
+        let descr = header.dtype().descr().trim_matches('\'').to_string();
         let item = match descr.as_str() {
             "|u1" | "<u1" | "|i1" => 1,
             "<i2" | "<u2" => 2,
