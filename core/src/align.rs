@@ -47,6 +47,8 @@ pub struct Aligner<T> {
     capacity: usize,
     timeout: Duration,
     policy: AlignPolicy,
+    /// Deliver every frame on its own, in arrival order, without waiting for partners.
+    unaligned: bool,
 }
 
 impl<T> Aligner<T> {
@@ -61,6 +63,22 @@ impl<T> Aligner<T> {
             capacity: capacity.max(1),
             timeout,
             policy,
+            unaligned: false,
+        }
+    }
+
+    /// An aligner that does not align: every frame of every input is delivered alone, in
+    /// arrival order (for recorders and viewers, which must see frames that have no
+    /// partners, from producers with unrelated frame ids).
+    pub fn unaligned(inputs: usize, capacity: usize) -> Self {
+        Aligner {
+            unaligned: true,
+            ..Aligner::new(
+                vec![false; inputs],
+                capacity,
+                Duration::ZERO,
+                AlignPolicy::Partial,
+            )
         }
     }
 
@@ -106,6 +124,9 @@ impl<T> Aligner<T> {
     /// The next set to deliver, if one is ready, and what was discarded on the way.
     pub fn next(&mut self, now: Instant) -> (Option<Aligned<T>>, Drops) {
         let mut drops = Drops::default();
+        if self.unaligned {
+            return (self.take_oldest(), drops);
+        }
         loop {
             if let Some(set) = self.take_complete(&mut drops) {
                 return (Some(set), drops);
@@ -150,6 +171,23 @@ impl<T> Aligner<T> {
         Some(self.take(chosen, false))
     }
 
+    fn take_oldest(&mut self) -> Option<Aligned<T>> {
+        let (port, _) = self
+            .queues
+            .iter()
+            .enumerate()
+            .filter_map(|(i, q)| q.front().map(|p| (i, p.arrived)))
+            .min_by_key(|(_, arrived)| *arrived)?;
+        let p = self.queues[port].pop_front()?;
+        let mut items: Vec<Option<T>> = (0..self.queues.len()).map(|_| None).collect();
+        items[port] = Some(p.item);
+        Some(Aligned {
+            frame_id: p.frame_id,
+            items,
+            partial: false,
+        })
+    }
+
     fn oldest_expired(&self, now: Instant) -> Option<u64> {
         // A frame can no longer complete once a partner input that lacks it has ended.
         let orphaned = |i: usize, f: u64| {
@@ -192,6 +230,25 @@ mod tests {
 
     fn aligner(latest: Vec<bool>, policy: AlignPolicy) -> Aligner<u64> {
         Aligner::new(latest, 8, Duration::from_millis(100), policy)
+    }
+
+    #[test]
+    fn unaligned_delivers_every_frame_alone_in_arrival_order() {
+        let mut a = Aligner::unaligned(2, 8);
+        let t = Instant::now();
+        a.push(0, 7, 70, t);
+        a.push(1, 3, 30, t + Duration::from_millis(1));
+        a.push(0, 8, 80, t + Duration::from_millis(2));
+        let mut got = vec![];
+        while let (Some(set), drops) = a.next(t) {
+            assert_eq!(drops, Drops::default());
+            assert_eq!(set.items.iter().flatten().count(), 1);
+            got.push((
+                set.frame_id,
+                set.items.into_iter().flatten().next().unwrap(),
+            ));
+        }
+        assert_eq!(got, vec![(7, 70), (3, 30), (8, 80)]);
     }
 
     #[test]

@@ -15,6 +15,10 @@ pub struct Contract {
     pub outputs: Vec<PortContract>,
     /// The node accepts inputs with any names (e.g. a sink).
     pub any_inputs: bool,
+    /// The node publishes whatever outputs its graph entry declares (e.g. a replay of a
+    /// recording); their dtypes and shapes are checked at run time.
+    #[serde(default)]
+    pub any_outputs: bool,
     pub params: Vec<ParamContract>,
 }
 
@@ -64,6 +68,7 @@ impl Contract {
             inputs: vec![],
             outputs: vec![],
             any_inputs: false,
+            any_outputs: false,
             params: vec![],
         }
     }
@@ -86,6 +91,12 @@ impl Contract {
     /// Accept any number of inputs with any names.
     pub fn any_inputs(mut self) -> Self {
         self.any_inputs = true;
+        self
+    }
+
+    /// Publish any outputs the graph declares.
+    pub fn any_outputs(mut self) -> Self {
+        self.any_outputs = true;
         self
     }
 

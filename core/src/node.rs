@@ -514,6 +514,17 @@ impl NodeContext {
 
     /// The node's connected inputs, aligned by frame id when there are several.
     pub fn inputs(&self) -> Result<Inputs> {
+        self.open_inputs(false)
+    }
+
+    /// The node's connected inputs, not aligned: every frame of every input arrives alone
+    /// (an [`InputSet`] holding that one input), in arrival order. For nodes that must see
+    /// every frame whether or not its partners exist, such as recorders and viewers.
+    pub fn inputs_unaligned(&self) -> Result<Inputs> {
+        self.open_inputs(true)
+    }
+
+    fn open_inputs(&self, unaligned: bool) -> Result<Inputs> {
         let spec = self.spec();
         let mut ports = vec![];
         let mut listeners = vec![];
@@ -579,13 +590,18 @@ impl NodeContext {
                     .map_err(|e| Error::transport("cannot attach listener to WaitSet", e))
             },
         )?;
-        Ok(Inputs {
-            aligner: Aligner::new(
+        let aligner = if unaligned {
+            Aligner::unaligned(ports.len(), capacity)
+        } else {
+            Aligner::new(
                 latest,
                 capacity,
                 Duration::from_millis(align.timeout_ms),
                 align.policy,
-            ),
+            )
+        };
+        Ok(Inputs {
+            aligner,
             ports,
             waiter,
             wake: spec.wake,

@@ -549,6 +549,9 @@ pub fn check_contract(graph: &Graph, n: &NodeSpec, c: &Contract, rep: &mut Repor
     for (oname, out) in &n.outputs {
         let okey = format!("{key}.outputs.{oname}");
         let Some(p) = c.outputs.iter().find(|p| &p.name == oname) else {
+            if c.any_outputs {
+                continue;
+            }
             let known: Vec<&str> = c.outputs.iter().map(|p| p.name.as_str()).collect();
             rep.error(
                 out.span(),
