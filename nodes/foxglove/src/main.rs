@@ -1,0 +1,130 @@
+//! `gradeflow-foxglove`: a Foxglove WebSocket server (protocol `foxglove.websocket.v1`) that
+//! shows its inputs live, with the same views and topics as a recording's: depth maps as
+//! `foxglove.RawImage` (32FC1), RGB as `foxglove.CompressedImage`, back-projected depth as
+//! `foxglove.PointCloud`, small tensors (metrics) as JSON. Open Foxglove, "Open connection",
+//! `ws://HOST:PORT`. Views are rendered only while a client is subscribed to them. Give its
+//! inputs `overflow = "latest"` so that a slow viewer never holds the graph back.
+
+use gradeflow_core::graph::{OutputSpec, split_port};
+use gradeflow_core::prelude::*;
+use gradeflow_mcap::view::{self, ViewsEntry};
+use std::collections::BTreeMap;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-foxglove",
+        "serves its inputs live to Foxglove over the Foxglove WebSocket protocol",
+    )
+    .any_inputs()
+    .param(
+        ParamContract::string("host")
+            .default("127.0.0.1")
+            .help("address to listen on (0.0.0.0 for other machines)"),
+    )
+    .param(ParamContract::int("port").default(8765).help("TCP port"))
+    .param(
+        ParamContract::table("views")
+            .default(serde_json::json!({}))
+            .help("Foxglove views per port, e.g. { \"camera/depth\" = [\"raw_image\", { kind = \"point_cloud\", intrinsics = \"camera/intrinsics\" }] }"),
+    )
+    .param(
+        ParamContract::bool("auto_views")
+            .default(true)
+            .help("views chosen by dtype and shape for ports without a `views` entry"),
+    );
+    run_node(contract, serve)
+}
+
+fn serve(ctx: &mut NodeContext) -> Result<()> {
+    let host: String = ctx.param("host")?;
+    let port: u16 = ctx.param("port")?;
+    let views: BTreeMap<String, ViewsEntry> = ctx.param("views")?;
+    let mut inputs: BTreeMap<String, String> = BTreeMap::new();
+    let mut ports: Vec<(String, OutputSpec)> = vec![];
+    for (name, input) in &ctx.spec().inputs {
+        let Some(from) = input.get_ref().0.from.as_ref() else {
+            continue;
+        };
+        let p = from.get_ref().clone();
+        let (node, out) = split_port(&p).expect("checked when the graph was loaded");
+        let spec = ctx
+            .graph()
+            .output(node, out)
+            .cloned()
+            .ok_or_else(|| Error::Port(format!("{p} is not declared")))?;
+        inputs.insert(name.clone(), p.clone());
+        if !ports.iter().any(|(q, _)| *q == p) {
+            ports.push((p, spec));
+        }
+    }
+    let plan = view::plan(&ports, &views, ctx.param("auto_views")?).map_err(|e| Error::Param {
+        name: "views".into(),
+        message: e,
+    })?;
+
+    let fox = foxglove::Context::new();
+    let mut channels = vec![];
+    for v in &plan {
+        let ch = fox
+            .channel_builder(v.topic.as_str())
+            .message_encoding(v.message_encoding())
+            .schema(v.schema())
+            .build_raw()
+            .map_err(|e| {
+                Error::Usage(format!("cannot create Foxglove channel {}: {e}", v.topic))
+            })?;
+        channels.push(ch);
+    }
+    let server = foxglove::WebSocketServer::new()
+        .name(format!("gradeflow {}", ctx.graph().name()))
+        .bind(host.as_str(), port)
+        .context(&fox)
+        .start_blocking()
+        .map_err(|e| {
+            Error::Usage(format!(
+                "cannot start the Foxglove server on {host}:{port}: {e}"
+            ))
+        })?;
+    tracing::info!(
+        "Foxglove WebSocket server on ws://{host}:{}: {} topics ({})",
+        server.port(),
+        plan.len(),
+        plan.iter()
+            .map(|v| v.topic.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+
+    let mut renderer = view::Renderer::default();
+    let mut errors = 0u64;
+    let mut rx = ctx.inputs_unaligned()?;
+    while let Some(set) = rx.recv()? {
+        for (name, x) in set.iter() {
+            let p = &inputs[name];
+            renderer.observe(p, x.header(), x.bytes());
+            for (v, ch) in plan.iter().zip(&channels) {
+                if &v.port != p || !ch.has_sinks() {
+                    continue;
+                }
+                match renderer.render(v, x.header(), x.bytes()) {
+                    Ok(Some(msg)) => ch.log_with_meta(
+                        &msg,
+                        foxglove::PartialMetadata {
+                            log_time: Some(x.header().acq_time_ns),
+                        },
+                    ),
+                    Ok(None) => {}
+                    Err(e) => {
+                        if errors == 0 {
+                            tracing::warn!("{}: cannot render: {e}", v.topic);
+                        }
+                        errors += 1;
+                    }
+                }
+            }
+        }
+    }
+    server.stop().wait_blocking();
+    Ok(())
+}
