@@ -2,6 +2,7 @@
 
 mod bench;
 mod fake_dca1000;
+mod recording;
 mod simulate;
 mod spectrum;
 
@@ -24,6 +25,26 @@ struct Cli {
     command: Cmd,
 }
 
+/// How a graph is run: shared by `run`, `record` and `replay`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Sources stop after emitting N frames; the graph drains and exits.
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Stop after this long, e.g. `30s` or `5m`.
+    #[arg(long, value_parser = humantime::parse_duration)]
+    duration: Option<Duration>,
+    /// Write per-node statistics as JSON here at exit.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+    /// Seconds between status lines; 0 turns them off.
+    #[arg(long, default_value_t = 2.0)]
+    status_every: f64,
+    /// Grace period for nodes to stop after SIGTERM, in milliseconds.
+    #[arg(long, default_value_t = 1500)]
+    grace_ms: u64,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Validate a graph file without starting anything.
@@ -38,22 +59,17 @@ enum Cmd {
     /// Start every node of the graph and supervise it.
     Run {
         graph: PathBuf,
-        /// Sources stop after emitting N frames; the graph drains and exits.
-        #[arg(long)]
-        frames: Option<u64>,
-        /// Stop after this long, e.g. `30s` or `5m`.
-        #[arg(long, value_parser = humantime::parse_duration)]
-        duration: Option<Duration>,
-        /// Write per-node statistics as JSON here at exit.
-        #[arg(long)]
-        summary: Option<PathBuf>,
-        /// Seconds between status lines; 0 turns them off.
-        #[arg(long, default_value_t = 2.0)]
-        status_every: f64,
-        /// Grace period for nodes to stop after SIGTERM, in milliseconds.
-        #[arg(long, default_value_t = 1500)]
-        grace_ms: u64,
+        #[command(flatten)]
+        run: RunArgs,
     },
+    /// Run a graph and record chosen edges to an MCAP file.
+    Record(recording::RecordArgs),
+    /// Replay an MCAP recording in place of the nodes it recorded, through its graph or another.
+    Replay(recording::ReplayArgs),
+    /// Compare the tensors of two recordings frame by frame.
+    Compare(recording::CompareArgs),
+    /// Run a graph with a Foxglove WebSocket server showing its images, depth and metrics live.
+    View(recording::ViewArgs),
     /// Write a simulated dataset (radar, RGB with and without smoke, depth, smoke readings).
     Simulate(simulate::SimulateArgs),
     /// Convert a raw capture (.bin, red-rover directory, simulated radar.npy) to the fft node's spectrum.
@@ -95,50 +111,14 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
             }
             None => Ok(ExitCode::FAILURE),
         },
-        Cmd::Run {
-            graph,
-            frames,
-            duration,
-            summary,
-            status_every,
-            grace_ms,
-        } => {
-            let Some(g) = load(&graph) else {
-                return Ok(ExitCode::FAILURE);
-            };
-            let env = check::check_environment(&g);
-            if env.has_errors() {
-                eprintln!("{env}");
-                return Ok(ExitCode::FAILURE);
-            }
-            let opts = RunOptions {
-                max_frames: frames,
-                duration,
-                status_interval: (status_every > 0.0)
-                    .then(|| Duration::from_secs_f64(status_every)),
-                grace: Duration::from_millis(grace_ms),
-                ..RunOptions::default()
-            };
-            let (outcome, report) = supervisor::run(&g, &opts)?;
-            if let Some(path) = summary {
-                let json = serde_json::to_string_pretty(&report)?;
-                std::fs::write(&path, json)
-                    .with_context(|| format!("cannot write {}", path.display()))?;
-            }
-            Ok(match outcome {
-                Outcome::Completed | Outcome::Stopped(_) => {
-                    tracing::info!("graph {:?} {}", g.name(), report.outcome);
-                    ExitCode::SUCCESS
-                }
-                Outcome::Failed { node, reason } => {
-                    eprintln!(
-                        "error: graph {:?} stopped because node {node:?} failed: {reason}",
-                        g.name()
-                    );
-                    ExitCode::FAILURE
-                }
-            })
-        }
+        Cmd::Run { graph, run } => match load(&graph) {
+            Some(g) => run_graph(&g, &run),
+            None => Ok(ExitCode::FAILURE),
+        },
+        Cmd::Record(args) => recording::record(args),
+        Cmd::Replay(args) => recording::replay(args),
+        Cmd::Compare(args) => recording::compare(args),
+        Cmd::View(args) => recording::view(args),
         Cmd::Simulate(args) => simulate::run(args),
         Cmd::Spectrum(args) => spectrum::run(args),
         Cmd::FakeDca1000(args) => fake_dca1000::run(args),
@@ -147,8 +127,43 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
     }
 }
 
+/// Check a loaded graph's executables and run it under the supervisor.
+fn run_graph(g: &Graph, args: &RunArgs) -> Result<ExitCode> {
+    let env = check::check_environment(g);
+    if env.has_errors() {
+        eprintln!("{env}");
+        return Ok(ExitCode::FAILURE);
+    }
+    let opts = RunOptions {
+        max_frames: args.frames,
+        duration: args.duration,
+        status_interval: (args.status_every > 0.0)
+            .then(|| Duration::from_secs_f64(args.status_every)),
+        grace: Duration::from_millis(args.grace_ms),
+        ..RunOptions::default()
+    };
+    let (outcome, report) = supervisor::run(g, &opts)?;
+    if let Some(path) = &args.summary {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(match outcome {
+        Outcome::Completed | Outcome::Stopped(_) => {
+            tracing::info!("graph {:?} {}", g.name(), report.outcome);
+            ExitCode::SUCCESS
+        }
+        Outcome::Failed { node, reason } => {
+            eprintln!(
+                "error: graph {:?} stopped because node {node:?} failed: {reason}",
+                g.name()
+            );
+            ExitCode::FAILURE
+        }
+    })
+}
+
 /// Load a graph, printing its diagnostics; `None` if it is invalid.
-fn load(path: &PathBuf) -> Option<Graph> {
+fn load(path: &std::path::Path) -> Option<Graph> {
     match Graph::load(path) {
         Ok(g) => {
             if !g.warnings.0.is_empty() {

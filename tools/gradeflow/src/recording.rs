@@ -1,0 +1,472 @@
+//! `gradeflow record`, `replay` and `compare`: MCAP recordings from the command line.
+//!
+//! `record` and `replay` derive a graph from the one given — a recorder node added, or the
+//! recorded sources replaced by replay nodes — and run it like `gradeflow run`. The derived
+//! graph is written beside the graph it comes from (so its relative paths still resolve)
+//! as a hidden file, and removed when the run ends.
+
+use crate::{RunArgs, load, run_graph};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use gradeflow_core::graph::{Graph, split_port};
+use gradeflow_mcap::{compare as cmp, reader, view};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use toml::{Table, Value};
+
+#[derive(Args)]
+pub struct RecordArgs {
+    graph: PathBuf,
+    /// Ports to record, `node/output`, comma-separated (default: every output of the graph).
+    #[arg(long, value_delimiter = ',')]
+    topics: Vec<String>,
+    /// The MCAP file to write.
+    #[arg(short, long, default_value = "recording.mcap")]
+    output: PathBuf,
+    /// Record only the tensors, without Foxglove views.
+    #[arg(long)]
+    no_views: bool,
+    /// Queue depth of the recorder's lossless inputs.
+    #[arg(long, default_value_t = 8)]
+    queue: u32,
+    /// Write the recorder's report (counts, MB/s, losses) as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args)]
+pub struct ReplayArgs {
+    recording: PathBuf,
+    /// Replay through this graph instead of the recorded one.
+    #[arg(long)]
+    graph: Option<PathBuf>,
+    /// 1 = recorded speed, 2 = twice as fast, 0 = as fast as the graph takes frames.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Start over at the end.
+    #[arg(long = "loop")]
+    looping: bool,
+    /// One frame per Enter on standard input.
+    #[arg(long)]
+    step: bool,
+    /// Keep the recorded acquisition times (default: frames are stamped when replayed).
+    #[arg(long)]
+    original_times: bool,
+    /// Also record the replayed graph's outputs of the recorded ports to this file.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args)]
+pub struct ViewArgs {
+    graph: PathBuf,
+    /// Ports to show, comma-separated (default: every port with a Foxglove view).
+    #[arg(long, value_delimiter = ',')]
+    topics: Vec<String>,
+    /// Address of the Foxglove WebSocket server (0.0.0.0 for other machines).
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    #[arg(long, default_value_t = 8765)]
+    port: u16,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Args)]
+pub struct CompareArgs {
+    a: PathBuf,
+    b: PathBuf,
+    /// Only these ports, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    topics: Vec<String>,
+    /// Largest element difference accepted on a matched frame (0: bit-exact).
+    #[arg(long, default_value_t = 0.0)]
+    tolerance: f64,
+    /// Write the comparison as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::path::absolute(p).with_context(|| format!("cannot resolve {}", p.display()))
+}
+
+fn nodes(doc: &mut Table) -> Result<&mut Vec<Value>> {
+    match doc.get_mut("node") {
+        Some(Value::Array(a)) => Ok(a),
+        _ => bail!("the graph has no [[node]] entries"),
+    }
+}
+
+fn unique_id(doc: &Table, want: &str) -> String {
+    let taken: BTreeSet<&str> = match doc.get("node") {
+        Some(Value::Array(a)) => a
+            .iter()
+            .filter_map(|n| n.get("id").and_then(Value::as_str))
+            .collect(),
+        _ => BTreeSet::new(),
+    };
+    (0..)
+        .map(|i| {
+            if i == 0 {
+                want.to_string()
+            } else {
+                format!("{want}{i}")
+            }
+        })
+        .find(|id| !taken.contains(id.as_str()))
+        .expect("some id is free")
+}
+
+/// A recorder node recording `ports` of the graph to `path`.
+fn recorder_node(
+    doc: &Table,
+    ports: &[String],
+    path: &Path,
+    views: bool,
+    queue: u32,
+    report: Option<&Path>,
+) -> Value {
+    let mut inputs = Table::new();
+    for (i, port) in ports.iter().enumerate() {
+        let mut input = Table::new();
+        input.insert("from".into(), port.clone().into());
+        input.insert("queue".into(), i64::from(queue).into());
+        inputs.insert(format!("t{i}"), input.into());
+    }
+    let mut params = Table::new();
+    params.insert("path".into(), path.display().to_string().into());
+    params.insert("auto_views".into(), views.into());
+    if let Some(r) = report {
+        params.insert("report".into(), r.display().to_string().into());
+    }
+    let mut node = Table::new();
+    node.insert("id".into(), unique_id(doc, "record").into());
+    node.insert("exec".into(), "gradeflow-record".into());
+    node.insert("params".into(), params.into());
+    node.insert("inputs".into(), inputs.into());
+    node.into()
+}
+
+/// Write `doc` beside `like` as a hidden derived graph, load it, run it, remove it.
+fn run_derived(like: &Path, suffix: &str, doc: &Table, run: &RunArgs) -> Result<ExitCode> {
+    let dir = like
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let stem = like
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let path = dir.join(format!(".{stem}.{suffix}.{}.toml", std::process::id()));
+    let text = format!(
+        "# Derived by `gradeflow {suffix}` from {}; removed when the run ends.\n{}",
+        like.display(),
+        toml::to_string(doc).context("cannot write the derived graph")?
+    );
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    let result = match load(&path) {
+        Some(g) => run_graph(&g, run),
+        None => Ok(ExitCode::FAILURE),
+    };
+    let _ = std::fs::remove_file(&path);
+    result
+}
+
+fn parse(g: &Graph) -> Result<Table> {
+    g.source
+        .parse::<Table>()
+        .with_context(|| format!("cannot parse {}", g.path.display()))
+}
+
+pub fn record(args: RecordArgs) -> Result<ExitCode> {
+    let Some(g) = load(&args.graph) else {
+        return Ok(ExitCode::FAILURE);
+    };
+    let all: Vec<String> = g
+        .nodes()
+        .flat_map(|n| {
+            n.outputs
+                .keys()
+                .map(move |o| format!("{}/{o}", n.id.get_ref()))
+        })
+        .collect();
+    let topics = if args.topics.is_empty() {
+        all.clone()
+    } else {
+        args.topics.clone()
+    };
+    for t in &topics {
+        let known = split_port(t).and_then(|(n, o)| g.output(n, o)).is_some();
+        if !known {
+            bail!(
+                "{}: no output {t:?} to record (outputs: {})",
+                args.graph.display(),
+                all.join(", ")
+            );
+        }
+    }
+    let output = absolute(&args.output)?;
+    let report = args.report.as_deref().map(absolute).transpose()?;
+    let mut doc = parse(&g)?;
+    let node = recorder_node(
+        &doc,
+        &topics,
+        &output,
+        !args.no_views,
+        args.queue,
+        report.as_deref(),
+    );
+    nodes(&mut doc)?.push(node);
+    eprintln!("recording {} to {}", topics.join(", "), output.display());
+    run_derived(&args.graph, "record", &doc, &args.run)
+}
+
+pub fn view(args: ViewArgs) -> Result<ExitCode> {
+    let Some(g) = load(&args.graph) else {
+        return Ok(ExitCode::FAILURE);
+    };
+    let viewable: Vec<String> = g
+        .nodes()
+        .flat_map(|n| {
+            n.outputs
+                .iter()
+                .filter(|(_, spec)| view::auto_view(spec.get_ref()).is_some())
+                .map(move |(o, _)| format!("{}/{o}", n.id.get_ref()))
+        })
+        .collect();
+    let topics = if args.topics.is_empty() {
+        viewable.clone()
+    } else {
+        args.topics.clone()
+    };
+    for t in &topics {
+        if split_port(t).and_then(|(n, o)| g.output(n, o)).is_none() {
+            bail!(
+                "{}: no output {t:?} to show (viewable: {})",
+                args.graph.display(),
+                viewable.join(", ")
+            );
+        }
+    }
+    let mut doc = parse(&g)?;
+    let mut inputs = Table::new();
+    for (i, port) in topics.iter().enumerate() {
+        let mut input = Table::new();
+        input.insert("from".into(), port.clone().into());
+        // A viewer takes the latest frame and never holds the graph back.
+        input.insert("queue".into(), 1.into());
+        input.insert("overflow".into(), "latest".into());
+        inputs.insert(format!("t{i}"), input.into());
+    }
+    let mut params = Table::new();
+    params.insert("host".into(), args.host.clone().into());
+    params.insert("port".into(), i64::from(args.port).into());
+    let mut node = Table::new();
+    node.insert("id".into(), unique_id(&doc, "foxglove").into());
+    node.insert("exec".into(), "gradeflow-foxglove".into());
+    node.insert("params".into(), params.into());
+    node.insert("inputs".into(), inputs.into());
+    nodes(&mut doc)?.push(node.into());
+    eprintln!(
+        "showing {} in Foxglove: Open connection, ws://{}:{}",
+        topics.join(", "),
+        args.host,
+        args.port
+    );
+    run_derived(&args.graph, "view", &doc, &args.run)
+}
+
+pub fn replay(args: ReplayArgs) -> Result<ExitCode> {
+    let recording = absolute(&args.recording)?;
+    let recorded: Vec<String> = reader::recorded_ports(&recording)?
+        .into_iter()
+        .map(|c| c.topic)
+        .collect();
+    if recorded.is_empty() {
+        bail!("{}: no tensors recorded", recording.display());
+    }
+    let graph_path = match &args.graph {
+        Some(p) => p.clone(),
+        None => {
+            let source = reader::recorded_graph(&recording)?.with_context(|| {
+                format!("{} carries no graph: pass --graph", recording.display())
+            })?;
+            let p = recording.with_extension("graph.toml");
+            std::fs::write(&p, source)
+                .with_context(|| format!("cannot write the recorded graph to {}", p.display()))?;
+            eprintln!("the recorded graph is in {}", p.display());
+            p
+        }
+    };
+    let Some(g) = load(&graph_path) else {
+        return Ok(ExitCode::FAILURE);
+    };
+    let mut doc = parse(&g)?;
+    let mut fifos = vec![];
+    let step_dir = tempfile_dir()?;
+    let mut replayed = vec![];
+    for (i, n) in g.nodes().enumerate() {
+        let id = n.id.get_ref();
+        let ports: Vec<&String> = n.outputs.keys().collect();
+        if !n.is_source()
+            || !ports
+                .iter()
+                .any(|o| recorded.contains(&format!("{id}/{o}")))
+        {
+            continue;
+        }
+        // Outputs that were not recorded are dropped, unless something consumes them.
+        let mut outputs = Table::new();
+        for (o, spec) in &n.outputs {
+            let port = format!("{id}/{o}");
+            if recorded.contains(&port) {
+                let mut t = Table::new();
+                t.insert("dtype".into(), spec.get_ref().dtype.name().into());
+                let shape: Vec<Value> = spec
+                    .get_ref()
+                    .shape
+                    .iter()
+                    .map(|d| match d {
+                        gradeflow_core::graph::Dim::Fixed(v) => Value::Integer(*v as i64),
+                        gradeflow_core::graph::Dim::Symbol(s) => Value::String(s.clone()),
+                    })
+                    .collect();
+                t.insert("shape".into(), shape.into());
+                if let Some(m) = spec.get_ref().max_bytes {
+                    t.insert("max_bytes".into(), (m as i64).into());
+                }
+                outputs.insert(o.clone(), t.into());
+            } else if !g.consumers(id, o).is_empty() {
+                bail!(
+                    "{}: {port} is consumed in {} but was not recorded (recorded: {})",
+                    recording.display(),
+                    graph_path.display(),
+                    recorded.join(", ")
+                );
+            }
+        }
+        let mut params = Table::new();
+        params.insert("path".into(), recording.display().to_string().into());
+        params.insert("speed".into(), args.speed.into());
+        params.insert("loop".into(), args.looping.into());
+        params.insert("retime".into(), (!args.original_times).into());
+        if args.step {
+            let fifo = step_dir.join(format!("{id}.step"));
+            make_fifo(&fifo)?;
+            params.insert("step".into(), fifo.display().to_string().into());
+            fifos.push(fifo);
+        }
+        let mut node = Table::new();
+        node.insert("id".into(), id.clone().into());
+        node.insert("exec".into(), "gradeflow-replay".into());
+        node.insert("params".into(), params.into());
+        node.insert("outputs".into(), outputs.into());
+        nodes(&mut doc)?[i] = node.into();
+        replayed.push(id.clone());
+    }
+    if replayed.is_empty() {
+        bail!(
+            "{}: none of its sources were recorded (recorded: {})",
+            graph_path.display(),
+            recorded.join(", ")
+        );
+    }
+    eprintln!(
+        "replaying {} from {}",
+        replayed.join(", "),
+        recording.display()
+    );
+    if let Some(out) = &args.record {
+        let ports: Vec<String> = recorded
+            .iter()
+            .filter(|p| split_port(p).and_then(|(n, o)| g.output(n, o)).is_some())
+            .cloned()
+            .collect();
+        let node = recorder_node(&doc, &ports, &absolute(out)?, true, 8, None);
+        nodes(&mut doc)?.push(node);
+    }
+    if !fifos.is_empty() {
+        forward_steps(fifos);
+        eprintln!("stepping: press Enter for each frame");
+    }
+    let result = run_derived(&graph_path, "replay", &doc, &args.run);
+    let _ = std::fs::remove_dir_all(&step_dir);
+    result
+}
+
+fn tempfile_dir() -> Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("gradeflow-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    Ok(dir)
+}
+
+fn make_fifo(path: &Path) -> Result<()> {
+    let c = std::ffi::CString::new(path.as_os_str().as_encoded_bytes())?;
+    // SAFETY: a valid NUL-terminated path; mkfifo only creates a file.
+    if unsafe { libc::mkfifo(c.as_ptr(), 0o600) } != 0 {
+        bail!(
+            "cannot create {}: {}",
+            path.display(),
+            std::io::Error::last_os_error()
+        );
+    }
+    Ok(())
+}
+
+/// Every line on standard input releases one frame on every replay node.
+fn forward_steps(fifos: Vec<PathBuf>) {
+    std::thread::spawn(move || {
+        use std::io::{BufRead, Write};
+        // Opening a FIFO for writing waits until its replay node opens it for reading.
+        let mut pipes: Vec<std::fs::File> = fifos
+            .iter()
+            .filter_map(|f| std::fs::OpenOptions::new().write(true).open(f).ok())
+            .collect();
+        for line in std::io::stdin().lock().lines() {
+            if line.is_err() {
+                return;
+            }
+            pipes.retain_mut(|p| p.write_all(b"\n").is_ok());
+        }
+    });
+}
+
+pub fn compare(args: CompareArgs) -> Result<ExitCode> {
+    let result = cmp::compare(&args.a, &args.b, &args.topics)?;
+    if result.is_empty() {
+        bail!("no tensor topics to compare");
+    }
+    println!(
+        "{:<28} {:>8} {:>8} {:>8} {:>10} {:>12}",
+        "topic", "frames a", "frames b", "matched", "identical", "max |a-b|"
+    );
+    let mut ok = true;
+    for (topic, c) in &result {
+        println!(
+            "{topic:<28} {:>8} {:>8} {:>8} {:>10} {:>12.3e}",
+            c.frames_a, c.frames_b, c.matched, c.identical, c.max_abs_diff
+        );
+        ok &= c.matched > 0 && c.max_abs_diff <= args.tolerance;
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&result)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if !ok {
+        eprintln!(
+            "recordings differ beyond {} (or share no frames) on some topic",
+            args.tolerance
+        );
+    }
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
