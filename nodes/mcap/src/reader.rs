@@ -63,7 +63,7 @@ pub enum Item {
 
 pub struct RecordingReader {
     path: PathBuf,
-    file: File,
+    file: Box<dyn Read>,
     reader: LinearReader,
     schemas: HashMap<u16, String>,
     channels: HashMap<u16, Rc<ChannelInfo>>,
@@ -78,16 +78,21 @@ impl RecordingReader {
             path: path.to_path_buf(),
             message: format!("cannot open: {e}"),
         })?;
-        Ok(RecordingReader {
-            path: path.to_path_buf(),
-            file,
+        Ok(RecordingReader::new(path, file))
+    }
+
+    /// A recording read from any byte stream; `name` is what errors call it.
+    pub fn new(name: &Path, bytes: impl Read + 'static) -> RecordingReader {
+        RecordingReader {
+            path: name.to_path_buf(),
+            file: Box::new(bytes),
             reader: LinearReader::new(),
             schemas: HashMap::new(),
             channels: HashMap::new(),
             messages: 0,
             truncated: None,
             done: false,
-        })
+        }
     }
 
     pub fn path(&self) -> &Path {

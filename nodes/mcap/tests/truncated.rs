@@ -17,11 +17,14 @@ fn spec(shape: &[u64]) -> OutputSpec {
     }
 }
 
-/// Tensors of two ports, as (port, header, payload) in writing order.
-fn tensors() -> Vec<(String, TensorHeader, Vec<u8>)> {
+/// A recorded tensor: (port, header, payload).
+type Tensor = (String, TensorHeader, Vec<u8>);
+
+/// Tensors of two ports, in writing order.
+fn tensors() -> Vec<Tensor> {
     let mut out = vec![];
-    for f in 0..12u64 {
-        for (port, shape) in [("cam/depth", vec![8u64, 6]), ("cam/k", vec![4])] {
+    for f in 0..8u64 {
+        for (port, shape) in [("cam/depth", vec![4u64, 3]), ("cam/k", vec![4])] {
             let mut h = TensorHeader::new(DType::F32, &shape).unwrap();
             h.frame_id = f;
             h.seq = f;
@@ -35,11 +38,11 @@ fn tensors() -> Vec<(String, TensorHeader, Vec<u8>)> {
     out
 }
 
-fn write(path: &Path, finish: bool) -> Vec<(String, TensorHeader, Vec<u8>)> {
+fn write(path: &Path, finish: bool) -> Vec<Tensor> {
     let ts = tensors();
     let mut w = RecordingWriter::create(path).unwrap();
     w.attach_graph("[graph]\nname = \"t\"\n").unwrap();
-    let depth = w.add_tensor_channel("cam/depth", &spec(&[8, 6])).unwrap();
+    let depth = w.add_tensor_channel("cam/depth", &spec(&[4, 3])).unwrap();
     let k = w.add_tensor_channel("cam/k", &spec(&[4])).unwrap();
     for (port, h, p) in &ts {
         let ch = if port == "cam/depth" { depth } else { k };
@@ -51,7 +54,7 @@ fn write(path: &Path, finish: bool) -> Vec<(String, TensorHeader, Vec<u8>)> {
     ts
 }
 
-fn read_all(path: &Path) -> (Vec<(String, TensorHeader, Vec<u8>)>, Option<String>) {
+fn read_all(path: &Path) -> (Vec<Tensor>, Option<String>) {
     let mut r = RecordingReader::open(path).unwrap();
     let mut out = vec![];
     while let Some(m) = r.next_message().unwrap() {
@@ -77,11 +80,10 @@ fn a_recording_cut_at_any_byte_reads_up_to_its_last_complete_message() {
     let full = dir.path().join("rec.mcap");
     let written = write(&full, true);
     let bytes = std::fs::read(&full).unwrap();
-    let cut = dir.path().join("cut.mcap");
     let mut last = 0;
     for len in 0..bytes.len() {
-        std::fs::write(&cut, &bytes[..len]).unwrap();
-        let mut r = RecordingReader::open(&cut).unwrap();
+        let cut = std::io::Cursor::new(bytes[..len].to_vec());
+        let mut r = RecordingReader::new(Path::new("cut.mcap"), cut);
         let mut read = vec![];
         // Never an error, never a panic: a cut-off file just ends.
         while let Some(m) = r

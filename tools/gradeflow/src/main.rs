@@ -182,7 +182,7 @@ fn load(path: &std::path::Path) -> Option<Graph> {
     }
 }
 
-fn check_cmd(path: &PathBuf, structure_only: bool) -> ExitCode {
+fn check_cmd(path: &std::path::Path, structure_only: bool) -> ExitCode {
     let Some(g) = load(path) else {
         return ExitCode::FAILURE;
     };
