@@ -16,9 +16,73 @@ pub struct TopicComparison {
     pub matched: u64,
     /// Matched frames with the same dtype, shape, flags and payload bytes.
     pub identical: u64,
-    /// Largest absolute difference of a matched element (floats; NaN against a number
-    /// counts as infinite), 0 when all are identical.
+    /// Matched frames whose dtype, shape or flags differ (their elements are not compared).
+    pub mismatched: u64,
+    /// Elements of matched frames that differ.
+    pub elements_differing: u64,
+    /// Of those, elements that are NaN (no value, e.g. no depth) in one recording only.
+    pub nan_mismatch: u64,
+    /// Largest and mean absolute difference over elements that are numbers in both.
     pub max_abs_diff: f64,
+    pub mean_abs_diff: f64,
+    #[serde(skip)]
+    sum_abs_diff: f64,
+    #[serde(skip)]
+    numbers: u64,
+}
+
+impl TopicComparison {
+    fn add(&mut self, dtype: Option<DType>, a: &[u8], b: &[u8]) {
+        fn each<T: bytemuck::Pod>(
+            a: &[u8],
+            b: &[u8],
+            f: impl Fn(T) -> f64,
+            mut g: impl FnMut(f64, f64),
+        ) {
+            let n = std::mem::size_of::<T>();
+            for (x, y) in a.chunks_exact(n).zip(b.chunks_exact(n)) {
+                g(
+                    f(bytemuck::pod_read_unaligned(x)),
+                    f(bytemuck::pod_read_unaligned(y)),
+                );
+            }
+        }
+        let mut g = |x: f64, y: f64| match (x.is_nan(), y.is_nan()) {
+            (true, true) => {}
+            (false, false) => {
+                let d = (x - y).abs();
+                self.numbers += 1;
+                self.sum_abs_diff += d;
+                self.max_abs_diff = self.max_abs_diff.max(d);
+                self.elements_differing += u64::from(d > 0.0);
+            }
+            _ => {
+                self.nan_mismatch += 1;
+                self.elements_differing += 1;
+            }
+        };
+        match dtype {
+            Some(DType::U8) => each::<u8>(a, b, f64::from, &mut g),
+            Some(DType::U16) => each::<u16>(a, b, f64::from, &mut g),
+            Some(DType::I16) => each::<i16>(a, b, f64::from, &mut g),
+            Some(DType::I32) => each::<i32>(a, b, f64::from, &mut g),
+            Some(DType::U32) => each::<u32>(a, b, f64::from, &mut g),
+            Some(DType::U64) => each::<u64>(a, b, |x| x as f64, &mut g),
+            Some(DType::F32 | DType::C32) => each::<f32>(a, b, f64::from, &mut g),
+            Some(DType::F64) => each::<f64>(a, b, |x| x, &mut g),
+            None => {}
+        }
+        self.mean_abs_diff = self.sum_abs_diff / self.numbers.max(1) as f64;
+    }
+
+    /// Whether every matched frame agrees within `tolerance` (no NaN mismatches, same
+    /// dtype, shape and flags).
+    pub fn within(&self, tolerance: f64) -> bool {
+        self.matched > 0
+            && self.mismatched == 0
+            && self.nan_mismatch == 0
+            && self.max_abs_diff <= tolerance
+    }
 }
 
 /// Compare the tensor topics of `a` and `b` (only `ports`, when given). The first
@@ -62,47 +126,16 @@ pub fn compare(
         };
         c.matched += 1;
         let same_meta = ha.dtype == h.dtype && ha.shape() == h.shape() && ha.flags == h.flags;
-        if same_meta && pa[..] == payload[..] {
+        if !same_meta {
+            c.mismatched += 1;
+        } else if pa[..] == payload[..] {
             c.identical += 1;
-        } else if same_meta {
-            c.max_abs_diff = c.max_abs_diff.max(max_abs_diff(h.dtype(), pa, payload));
         } else {
-            c.max_abs_diff = f64::INFINITY;
+            c.add(h.dtype(), pa, payload);
         }
     }
     if let Some(t) = rb.truncated() {
         tracing::warn!("{}: {t}", b.display());
     }
     Ok(out)
-}
-
-fn max_abs_diff(dtype: Option<DType>, a: &[u8], b: &[u8]) -> f64 {
-    fn diff<T: bytemuck::Pod>(a: &[u8], b: &[u8], f: impl Fn(T) -> f64) -> f64 {
-        let n = std::mem::size_of::<T>();
-        a.chunks_exact(n)
-            .zip(b.chunks_exact(n))
-            .map(|(x, y)| {
-                let (x, y) = (
-                    f(bytemuck::pod_read_unaligned(x)),
-                    f(bytemuck::pod_read_unaligned(y)),
-                );
-                match (x.is_nan(), y.is_nan()) {
-                    (true, true) => 0.0,
-                    (false, false) => (x - y).abs(),
-                    _ => f64::INFINITY,
-                }
-            })
-            .fold(0.0, f64::max)
-    }
-    match dtype {
-        Some(DType::U8) => diff::<u8>(a, b, f64::from),
-        Some(DType::U16) => diff::<u16>(a, b, f64::from),
-        Some(DType::I16) => diff::<i16>(a, b, f64::from),
-        Some(DType::I32) => diff::<i32>(a, b, f64::from),
-        Some(DType::U32) => diff::<u32>(a, b, f64::from),
-        Some(DType::U64) => diff::<u64>(a, b, |x| x as f64),
-        Some(DType::F32 | DType::C32) => diff::<f32>(a, b, f64::from),
-        Some(DType::F64) => diff::<f64>(a, b, |x| x),
-        None => f64::INFINITY,
-    }
 }

@@ -443,16 +443,34 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
         bail!("no tensor topics to compare");
     }
     println!(
-        "{:<28} {:>8} {:>8} {:>8} {:>10} {:>12}",
-        "topic", "frames a", "frames b", "matched", "identical", "max |a-b|"
+        "{:<20} {:>8} {:>8} {:>8} {:>9} {:>11} {:>9} {:>10} {:>10}",
+        "topic",
+        "frames a",
+        "frames b",
+        "matched",
+        "identical",
+        "elems diff",
+        "NaN diff",
+        "max |a-b|",
+        "mean |a-b|"
     );
     let mut ok = true;
     for (topic, c) in &result {
         println!(
-            "{topic:<28} {:>8} {:>8} {:>8} {:>10} {:>12.3e}",
-            c.frames_a, c.frames_b, c.matched, c.identical, c.max_abs_diff
+            "{topic:<20} {:>8} {:>8} {:>8} {:>9} {:>11} {:>9} {:>10.3e} {:>10.3e}",
+            c.frames_a,
+            c.frames_b,
+            c.matched,
+            c.identical,
+            c.elements_differing,
+            c.nan_mismatch,
+            c.max_abs_diff,
+            c.mean_abs_diff
         );
-        ok &= c.matched > 0 && c.max_abs_diff <= args.tolerance;
+        if c.mismatched > 0 {
+            println!("  {} frames differ in dtype, shape or flags", c.mismatched);
+        }
+        ok &= c.within(args.tolerance);
     }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&result)?)
@@ -460,7 +478,7 @@ pub fn compare(args: CompareArgs) -> Result<ExitCode> {
     }
     if !ok {
         eprintln!(
-            "recordings differ beyond {} (or share no frames) on some topic",
+            "recordings differ beyond {} (NaN against a number always differs), or share no frames, on some topic",
             args.tolerance
         );
     }
