@@ -1,4 +1,5 @@
-//! `gradeflow-foxglove`: a Foxglove WebSocket server (protocol `foxglove.websocket.v1`) that
+//! `gradeflow-foxglove`: a Foxglove WebSocket server (subprotocol `foxglove.sdk.v1`, the
+//! current name of `foxglove.websocket.v1`, with the same messages) that
 //! shows its inputs live, with the same views and topics as a recording's: depth maps as
 //! `foxglove.RawImage` (32FC1), RGB as `foxglove.CompressedImage`, back-projected depth as
 //! `foxglove.PointCloud`, small tensors (metrics) as JSON. Open Foxglove, "Open connection",
