@@ -345,3 +345,75 @@ fn replay_loops_keeps_the_recorded_pace_and_steps() {
     let x = &s.json("sink.json")["inputs"]["x"];
     assert_eq!(x["frames"], 3, "{x}");
 }
+
+#[test]
+fn a_full_disk_ends_the_recording_readable_and_counts_what_was_lost() {
+    let _serial = serial();
+    let s = Scratch::new("fulldisk");
+    // The recorder runs with a file-size limit, so its writes fail (EFBIG) as on a full
+    // disk; only its own process: the graph's shared memory is made of files too.
+    let wrapper = s.path("limited-record.sh");
+    std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\nulimit -f 3072\ntrap '' XFSZ\nexec {} \"$@\"\n",
+            bin("gradeflow-record").display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(
+        &wrapper,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 200.0, dtype = "f32", shape = [256, 256] }
+[node.outputs.tensor]
+dtype = "f32"
+shape = [256, 256]
+
+[[node]]
+id = "record"
+exec = "./limited-record.sh"
+contract = false
+params = { path = "rec.mcap", report = "report.json", auto_views = false }
+inputs = { x = { from = "src/tensor", queue = 8 } }
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--frames", "40"]);
+    let status = wait_for(&mut run, std::time::Duration::from_secs(30));
+    let log = log(&s);
+    // The run fails, naming the recorder, the file and the cause.
+    assert!(!status.success(), "{log}");
+    assert!(log.contains("node \"record\" failed"), "{log}");
+    assert!(
+        log.contains("rec.mcap") && log.contains("File too large"),
+        "{log}"
+    );
+    let report = s.json("report.json");
+    let t = &report["topics"]["src/tensor"];
+    let written = t["written"].as_u64().unwrap();
+    assert_eq!(t["received"], 40, "{report}");
+    assert_eq!(written + t["lost_write"].as_u64().unwrap(), 40, "{report}");
+    assert!((3..40).contains(&written), "{report}");
+    assert_eq!(report["lost"], 40 - written, "{report}");
+    // What reached the disk reads back up to its last complete message: the frames the
+    // report counts as written, in order.
+    // (ulimit -f counts 512-byte blocks in dash, 1024-byte ones in bash.)
+    let len = std::fs::metadata(s.path("rec.mcap")).unwrap().len();
+    assert!(len == 3072 * 512 || len == 3072 * 1024, "{len} bytes");
+    let mut r = RecordingReader::open(&s.path("rec.mcap")).unwrap();
+    let mut frames = vec![];
+    while let Some(m) = r.next_message().unwrap() {
+        frames.push(m.tensor().unwrap().0.frame_id);
+    }
+    assert!(r.truncated().is_some());
+    assert_eq!(frames, (0..written).collect::<Vec<_>>());
+}

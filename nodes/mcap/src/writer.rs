@@ -88,7 +88,7 @@ impl RecordingWriter {
         match f(writer) {
             Ok(v) => Ok(v),
             Err(e) => {
-                let why = format!("cannot write {what}: {e}");
+                let why = format!("cannot write {what}: {}", cause(&e));
                 self.failed = Some(why.clone());
                 self.abandon();
                 Err(err(why))
@@ -96,13 +96,12 @@ impl RecordingWriter {
         }
     }
 
-    /// Stop writing without the summary: writing more after a failed write (the disk
-    /// may have freed up) would put records after a torn one, which no reader could pass.
+    /// Stop writing, without the summary: a record written after a torn one would be
+    /// unreadable. What is still buffered continues the file exactly where the failed
+    /// write left it, so it is flushed if it can be.
     fn abandon(&mut self) {
         if let Some(w) = self.writer.take() {
-            // Drop what is buffered but not yet on disk rather than flush it later.
-            let (file, _unwritten) = w.into_inner().into_parts();
-            drop(file);
+            let _ = w.into_inner().into_inner();
         }
     }
 
@@ -210,6 +209,17 @@ impl RecordingWriter {
             message: format!("cannot sync: {e}"),
         })
     }
+}
+
+/// An MCAP error with its causes: "I/O error" alone does not say that the disk is full.
+fn cause(e: &mcap::McapError) -> String {
+    let mut out = e.to_string();
+    let mut source = std::error::Error::source(e);
+    while let Some(s) = source {
+        out.push_str(&format!(": {s}"));
+        source = s.source();
+    }
+    out
 }
 
 impl Drop for RecordingWriter {

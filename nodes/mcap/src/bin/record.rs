@@ -209,6 +209,17 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         }
     }
 
+    let error = file.failed().map(str::to_string);
+    if error.is_some() {
+        // What was handed to the file before it failed may not all have reached the disk:
+        // count what is there, which is what a reader gets.
+        let on_disk = on_disk(&path);
+        for (port, t) in topics.iter_mut() {
+            let n = on_disk.get(port).copied().unwrap_or(0);
+            t.written = n.min(t.received);
+            t.lost_write = t.received - t.written;
+        }
+    }
     let seconds = started.elapsed().as_secs_f64();
     let mut summary = BTreeMap::new();
     for (port, t) in &topics {
@@ -220,7 +231,6 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
             ),
         );
     }
-    let error = file.failed().map(str::to_string);
     let report = Report {
         path: path.display().to_string(),
         messages: file.messages,
@@ -263,6 +273,20 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         ))),
         None => Ok(()),
     }
+}
+
+/// Tensor messages per port that read back from a recording.
+fn on_disk(path: &std::path::Path) -> BTreeMap<String, u64> {
+    let mut counts = BTreeMap::new();
+    let Ok(mut r) = gradeflow_mcap::reader::RecordingReader::open(path) else {
+        return counts;
+    };
+    while let Ok(Some(m)) = r.next_message() {
+        if m.channel.is_tensor() {
+            *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
+        }
+    }
+    counts
 }
 
 /// The graph as it was recorded, without this recorder: a replay of it must not record
