@@ -52,10 +52,15 @@ fn replaying_the_default_graphs_sensors_reproduces_its_outputs_bit_exactly() {
         .parent()
         .unwrap();
     let text_in = std::fs::read_to_string(root.join("graph.toml")).unwrap();
-    let graph = s.graph(&text_in.replace("name = \"default\"", "name = \"{name}\""));
+    let graph = s.graph(
+        &text_in
+            .replace("name = \"default\"", "name = \"{name}\"")
+            .replace("\"models/", &format!("\"{}/models/", root.display())),
+    );
     let graph = graph.to_str().unwrap();
-    let topics =
-        "radar/raw,camera/rgb,camera/depth,camera/intrinsics,camera/smoke,fft/spectrum,cfar/depth";
+    // The learned nodes run on tract, deterministic on one machine: bit-exact as well.
+    let topics = "radar/raw,camera/rgb,camera/depth,camera/intrinsics,camera/smoke,fft/spectrum,\
+                  cfar/depth,radar_depth/depth,rgb_guidance/features,diffusion/depth";
 
     let rec = gradeflow(
         &s,
@@ -77,7 +82,7 @@ fn replaying_the_default_graphs_sensors_reproduces_its_outputs_bit_exactly() {
     assert!(rec.status.success(), "{}", text(&rec));
     let report = s.json("report.json");
     assert_eq!(report["lost"], 0, "{report}");
-    assert!(report["messages"].as_u64().unwrap() >= 7 * 8, "{report}");
+    assert!(report["messages"].as_u64().unwrap() >= 10 * 8, "{report}");
     for port in topics.split(',') {
         assert_eq!(report["topics"][port]["written"], 8, "{port}: {report}");
     }
@@ -94,7 +99,19 @@ fn replaying_the_default_graphs_sensors_reproduces_its_outputs_bit_exactly() {
                 .iter()
                 .map(|n| n["id"].as_str().unwrap())
                 .collect();
-            assert_eq!(ids, ["radar", "camera", "fft", "cfar", "sink"]);
+            assert_eq!(
+                ids,
+                [
+                    "radar",
+                    "camera",
+                    "fft",
+                    "cfar",
+                    "radar_depth",
+                    "rgb_guidance",
+                    "diffusion",
+                    "metrics"
+                ]
+            );
             graph_attached |= name == "graph.toml";
         }
     }
