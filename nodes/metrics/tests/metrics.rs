@@ -185,3 +185,48 @@ fn empty_nan_and_constant_predictions_are_flagged_not_zeroed() {
     assert_eq!(m.flags, [Flag::NoGroundTruth]);
     assert_eq!((m.mae, m.ssim, m.chamfer), (None, None, None));
 }
+
+#[derive(Deserialize)]
+struct LpipsGolden {
+    cases: Vec<LpipsCase>,
+}
+
+#[derive(Deserialize)]
+struct LpipsCase {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    lpips: f64,
+}
+
+#[test]
+fn lpips_plumbing_matches_the_lpips_package_on_a_small_fixed_network() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+    let mut lp = gradeflow_metrics::lpips::Lpips::load(&dir.join("lpips_tiny.onnx")).unwrap();
+    assert_eq!(lp.size(), [32, 64]);
+    let golden: LpipsGolden = serde_json::from_str(include_str!("golden/lpips.json")).unwrap();
+    for c in &golden.cases {
+        let d = lp.distance(&c.a, &c.b).unwrap();
+        assert!(
+            (d - c.lpips).abs() <= 1e-5 * c.lpips.max(1e-3),
+            "{d} vs {}",
+            c.lpips
+        );
+    }
+    // Identical images are at distance zero.
+    assert!(
+        lp.distance(&golden.cases[0].a, &golden.cases[0].a)
+            .unwrap()
+            .abs()
+            < 1e-7
+    );
+    // A network without the contract's inputs is refused, naming the file.
+    let other = dir.join("../../../../models/grade-sim/vae_encoder.onnx");
+    let err = gradeflow_metrics::lpips::Lpips::load(&other)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("vae_encoder.onnx") && err.contains("`in0`"),
+        "{err}"
+    );
+}
