@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// The evaluation graph: a dataset source, the methods, and a metrics node whose inputs
-    /// name the methods.
+    /// The evaluation graph: its sources (a dataset split, a recording replay, …), the
+    /// methods, and a metrics node whose inputs name the methods.
     #[arg(long, default_value = "graphs/eval.toml")]
     graph: PathBuf,
     /// The held-out split (a `gradeflow simulate` directory); replaces the path of the
@@ -135,9 +135,11 @@ fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
             _ => {}
         }
     }
-    if sources != 1 || scorers != 1 {
+    // A graph without a dataset node evaluates whatever its sources give: a replayed MCAP
+    // session (`gradeflow-replay`), live hardware, the simulator.
+    if scorers != 1 || sources > 1 || (sources == 0 && args.data.is_some()) {
         bail!(
-            "{}: an evaluation graph needs one gradeflow-dataset and one gradeflow-metrics node (found {sources} and {scorers})",
+            "{}: an evaluation graph needs one gradeflow-metrics node and at most one gradeflow-dataset node, which --data needs (found {scorers} and {sources})",
             args.graph.display()
         );
     }
