@@ -106,6 +106,8 @@ pub struct DepthDiffusion {
     timestep_index: usize,
     /// The U-Net's guidance inputs, in its input order, with their input indices.
     guidance: Vec<(usize, TensorSpec)>,
+    /// What the U-Net gets without guidance: zero residuals, made once.
+    zero_guidance: Vec<Vec<f32>>,
 }
 
 impl DepthDiffusion {
@@ -145,7 +147,9 @@ impl DepthDiffusion {
                 }
             }
         }
+        let zero_guidance = guidance.iter().map(|(_, s)| vec![0.0; s.len()]).collect();
         Ok(DepthDiffusion {
+            zero_guidance,
             sample_index: index("sample"),
             timestep_index: index("timestep"),
             encoder,
@@ -220,14 +224,9 @@ impl DepthDiffusion {
         let mut latent: Vec<f32> = (0..self.latent_len)
             .map(|_| StandardNormal.sample(&mut rng))
             .collect();
-        let zeros: Vec<Vec<f32>> = self
-            .guidance
-            .iter()
-            .map(|(_, s)| vec![0.0; s.len()])
-            .collect();
         let mut parts: Vec<&[f32]> = Vec::with_capacity(self.guidance.len());
         let mut offset = 0;
-        for ((_, spec), zero) in self.guidance.iter().zip(&zeros) {
+        for ((_, spec), zero) in self.guidance.iter().zip(&self.zero_guidance) {
             parts.push(match guidance {
                 Some(g) => &g[offset..offset + spec.len()],
                 None => zero,

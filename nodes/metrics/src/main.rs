@@ -89,7 +89,7 @@ fn main() -> ExitCode {
             None
         } else {
             let path = ctx.graph().dir().join(&lpips_path);
-            Some(Lpips::load(&path).map_err(|e| Error::Contract(e.to_string()))?)
+            Some(Lpips::load(&path)?)
         };
         for name in ["depth", "intrinsics"] {
             if ctx.upstream(name).is_none() {
@@ -149,8 +149,7 @@ fn main() -> ExitCode {
                 let pred = pred.as_slice::<f32>()?;
                 let mut m = evaluate(pred, gt, [h, w], k, &config);
                 if let Some(lp) = lpips.as_mut() {
-                    m.lpips = lpips_of(lp, pred, gt, [h, w], &config)
-                        .map_err(|e| Error::Contract(e.to_string()))?;
+                    m.lpips = lpips_of(lp, pred, gt, [h, w], &config)?;
                 }
                 summaries
                     .entry(method.clone())

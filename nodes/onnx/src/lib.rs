@@ -25,6 +25,13 @@ pub struct TensorSpec {
     pub shape: Vec<usize>,
 }
 
+/// In a node, a model that does not honour the contract stops the node with a contract error.
+impl From<OnnxError> for gradeflow_core::Error {
+    fn from(e: OnnxError) -> Self {
+        gradeflow_core::Error::Contract(e.to_string())
+    }
+}
+
 impl TensorSpec {
     pub fn len(&self) -> usize {
         self.shape.iter().product()

@@ -24,15 +24,12 @@ fn main() -> ExitCode {
     );
     run_node(contract, |ctx| {
         let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
-        let contract_error = |e: gradeflow_onnx::OnnxError| Error::Contract(e.to_string());
-        let mut model = Model::load(&path).map_err(contract_error)?;
+        let mut model = Model::load(&path)?;
         let input = model
-            .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])
-            .map_err(contract_error)?
+            .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])?
             .clone();
         let output = model
-            .expect_output("depth", &[Some(1), Some(1), None, None])
-            .map_err(contract_error)?
+            .expect_output("depth", &[Some(1), Some(1), None, None])?
             .clone();
         ctx.expect_input_shape("spectrum", &input.shape[1..])?;
         ctx.expect_output_shape("depth", &output.shape[2..])?;
@@ -42,10 +39,7 @@ fn main() -> ExitCode {
         let mut non_finite_frames = 0u64;
         while let Some(set) = inputs.recv()? {
             let spectrum = set.get("spectrum")?;
-            let depth = model
-                .run(&[spectrum.as_slice::<f32>()?])
-                .map_err(contract_error)?
-                .swap_remove(0);
+            let depth = model.run(&[spectrum.as_slice::<f32>()?])?.swap_remove(0);
             let mut meta = set.meta();
             // The contract promises dense depth; a model that breaks it is flagged, not hidden.
             if depth.iter().any(|d| !d.is_finite()) {

@@ -13,9 +13,18 @@ pub fn rgb_to_chw(rgb: &[u8], dst: &mut [f32]) {
     }
 }
 
-/// `[H, W]` of a `[1, 3, H, W]` model input.
-pub fn image_size(shape: &[usize]) -> [usize; 2] {
-    [shape[2], shape[3]]
+use gradeflow_core::prelude::*;
+use gradeflow_onnx::Model;
+
+/// The node's `model` param loaded, with the `[H, W]` of its `rgb` `[1, 3, H, W]` input,
+/// checked against the camera image the graph connects.
+pub fn load_rgb_model(ctx: &NodeContext) -> Result<(Model, [usize; 2])> {
+    let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
+    let model = Model::load(&path)?;
+    let input = model.expect_input("rgb", &[Some(1), Some(3), None, None])?;
+    let size = [input.shape[2], input.shape[3]];
+    ctx.expect_input_shape("rgb", &[size[0], size[1], 3])?;
+    Ok((model, size))
 }
 
 #[cfg(test)]

@@ -5,8 +5,7 @@
 //! (the model's `guidance_*` outputs concatenated in order; `docs/models.md`).
 
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::Model;
-use gradeflow_rgb_guidance::{image_size, rgb_to_chw};
+use gradeflow_rgb_guidance::{load_rgb_model, rgb_to_chw};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -30,27 +29,17 @@ fn main() -> ExitCode {
             .shape(vec![Dim::Symbol("K".into())]),
     );
     run_node(contract, |ctx| {
-        let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
-        let contract_error = |e: gradeflow_onnx::OnnxError| Error::Contract(e.to_string());
-        let mut model = Model::load(&path).map_err(contract_error)?;
-        let input = model
-            .expect_input("rgb", &[Some(1), Some(3), None, None])
-            .map_err(contract_error)?
-            .clone();
+        let (mut model, [h, w]) = load_rgb_model(ctx)?;
         if let Some(bad) = model
             .outputs()
             .iter()
             .find(|o| !o.name.starts_with("guidance_"))
         {
-            return Err(Error::Contract(
-                model
-                    .error(format!("output {bad} is not a `guidance_*` tensor"))
-                    .to_string(),
-            ));
+            return Err(model
+                .error(format!("output {bad} is not a `guidance_*` tensor"))
+                .into());
         }
         let k: usize = model.outputs().iter().map(|o| o.len()).sum();
-        let [h, w] = image_size(&input.shape);
-        ctx.expect_input_shape("rgb", &[h, w, 3])?;
         ctx.expect_output_shape("features", &[k])?;
         let out = ctx.output("features")?;
         let mut inputs = ctx.inputs()?;
@@ -58,7 +47,7 @@ fn main() -> ExitCode {
         while let Some(set) = inputs.recv()? {
             let rgb = set.get("rgb")?;
             rgb_to_chw(rgb.as_slice::<u8>()?, &mut chw);
-            let features = model.run(&[&chw]).map_err(contract_error)?;
+            let features = model.run(&[&chw])?;
             out.publish_typed::<f32>(set.meta(), &[k as u64], |dst| {
                 let mut offset = 0;
                 for f in &features {

@@ -3,8 +3,7 @@
 //! [0, 1] → `depth` `[1, 1, H, W]` in metres.
 
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::Model;
-use gradeflow_rgb_guidance::{image_size, rgb_to_chw};
+use gradeflow_rgb_guidance::{load_rgb_model, rgb_to_chw};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -28,25 +27,15 @@ fn main() -> ExitCode {
             .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
     );
     run_node(contract, |ctx| {
-        let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
-        let contract_error = |e: gradeflow_onnx::OnnxError| Error::Contract(e.to_string());
-        let mut model = Model::load(&path).map_err(contract_error)?;
-        let input = model
-            .expect_input("rgb", &[Some(1), Some(3), None, None])
-            .map_err(contract_error)?
-            .clone();
-        let [h, w] = image_size(&input.shape);
-        model
-            .expect_output("depth", &[Some(1), Some(1), Some(h), Some(w)])
-            .map_err(contract_error)?;
-        ctx.expect_input_shape("rgb", &[h, w, 3])?;
+        let (mut model, [h, w]) = load_rgb_model(ctx)?;
+        model.expect_output("depth", &[Some(1), Some(1), Some(h), Some(w)])?;
         ctx.expect_output_shape("depth", &[h, w])?;
         let out = ctx.output("depth")?;
         let mut inputs = ctx.inputs()?;
         let mut chw = vec![0.0f32; 3 * h * w];
         while let Some(set) = inputs.recv()? {
             rgb_to_chw(set.get("rgb")?.as_slice::<u8>()?, &mut chw);
-            let depth = model.run(&[&chw]).map_err(contract_error)?.swap_remove(0);
+            let depth = model.run(&[&chw])?.swap_remove(0);
             out.publish_slice(set.meta(), &[h as u64, w as u64], &depth)?;
         }
         Ok(())
