@@ -397,18 +397,13 @@ where
             v
         })
         .collect();
-    let all: Vec<f64> = per_method.iter().flatten().copied().collect();
-    let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut all: Vec<f64> = per_method.iter().flatten().copied().collect();
+    all.sort_by(f64::total_cmp);
     // The 99th percentile keeps a few outliers from squashing the curves.
-    let hi = Quartiles::of(&all).map_or(1.0, |_| {
-        let mut s = all.clone();
-        s.sort_by(f64::total_cmp);
-        s[((s.len() - 1) as f64 * 0.99) as usize]
-    });
-    let (lo, hi) = if lo.is_finite() && hi > lo {
-        (lo, hi)
-    } else {
-        (0.0, 1.0)
+    let p99 = all.get(((all.len().max(1) - 1) as f64 * 0.99) as usize);
+    let (lo, hi) = match (all.first(), p99) {
+        (Some(&lo), Some(&hi)) if lo.is_finite() && hi > lo => (lo, hi),
+        _ => (0.0, 1.0),
     };
     let mut chart = ChartBuilder::on(&root)
         .caption(format!("CDF of {label} per frame"), ("sans-serif", 22))
