@@ -1,0 +1,117 @@
+//! `gradeflow eval` end to end: a small simulated split through the evaluation graph, every
+//! method scored on every frame, the tables and plots written; a graph it cannot evaluate is
+//! refused with the reason.
+
+use gradeflow_tests::{Scratch, bin, serial};
+use std::process::{Command, Output, Stdio};
+
+fn gradeflow(s: &Scratch, args: &[&str]) -> Output {
+    Command::new(bin("gradeflow"))
+        .args(args)
+        .current_dir(s.dir.path())
+        .stdin(Stdio::null())
+        .output()
+        .expect("start gradeflow")
+}
+
+fn text(out: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+#[test]
+fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
+    let _serial = serial();
+    let s = Scratch::new("eval");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let sim = gradeflow(
+        &s,
+        &[
+            "simulate",
+            "data",
+            "--frames",
+            "12",
+            "--buildings",
+            "1",
+            "--first-building",
+            "1005",
+        ],
+    );
+    assert!(sim.status.success(), "{}", text(&sim));
+    let text_in = std::fs::read_to_string(root.join("graphs/eval.toml")).unwrap();
+    let graph = s.graph(
+        &text_in
+            .replace("name = \"eval\"", "name = \"{name}\"")
+            .replace("\"../models/", &format!("\"{}/models/", root.display())),
+    );
+    let graph = graph.to_str().unwrap();
+    let out = gradeflow(
+        &s,
+        &["eval", "--graph", graph, "--data", "data", "--out", "out"],
+    );
+    assert!(out.status.success(), "{}", text(&out));
+    let csv = std::fs::read_to_string(s.path("out/table.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("method,condition,frames,MAE,AbsRel,SSIM,LPIPS,CD,MHD,GE")
+    );
+    for method in ["cfar", "radar_depth", "diffusion", "grade", "rgb_depth"] {
+        let all = csv
+            .lines()
+            .find(|l| l.starts_with(&format!("{method},all,")))
+            .unwrap_or_else(|| panic!("no row for {method}: {csv}"));
+        let cells: Vec<&str> = all.split(',').collect();
+        assert_eq!(cells[2], "12", "{all}");
+        assert_eq!(cells[6], "n/a", "no LPIPS network is configured: {all}");
+        let mae: f64 = cells[3].parse().unwrap();
+        assert!(mae.is_finite() && mae > 0.0, "{all}");
+    }
+    for plot in [
+        "cdf_MAE.png",
+        "cdf_CD.svg",
+        "MAE_vs_smoke.png",
+        "GE_vs_smoke.svg",
+    ] {
+        assert!(
+            std::fs::metadata(s.path(&format!("out/{plot}")))
+                .unwrap()
+                .len()
+                > 1000,
+            "{plot}"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(s.path("out/frames.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        12
+    );
+
+    // The default graph has no dataset node for --data to point at.
+    let default = root.join("graph.toml");
+    let bad = gradeflow(
+        &s,
+        &[
+            "eval",
+            "--graph",
+            default.to_str().unwrap(),
+            "--data",
+            "data",
+            "--out",
+            "out2",
+        ],
+    );
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad).contains("at most one gradeflow-dataset node, which --data needs"),
+        "{}",
+        text(&bad)
+    );
+}
