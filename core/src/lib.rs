@@ -6,6 +6,7 @@
 //! - [`transport`]: iceoryx2 services derived from the graph.
 //! - [`node`]: the SDK node authors write against.
 //! - [`supervisor`]: starts, watches and restarts node processes.
+//! - [`wire`]: the tensor message as bytes, for recordings and links between hosts.
 
 pub mod align;
 pub mod contract;
@@ -17,6 +18,7 @@ pub mod stats;
 pub mod supervisor;
 pub mod tensor;
 pub mod transport;
+pub mod wire;
 
 pub use error::{Error, Result};
 

@@ -57,6 +57,8 @@ pub mod env {
     pub const EPOCH: &str = "GRADEFLOW_EPOCH";
     pub const MAX_FRAMES: &str = "GRADEFLOW_MAX_FRAMES";
     pub const SUPERVISED: &str = "GRADEFLOW_SUPERVISED";
+    /// The host of a multi-host graph this node runs on.
+    pub const HOST: &str = "GRADEFLOW_HOST";
 }
 
 const STATS_INTERVAL: Duration = Duration::from_millis(200);
@@ -184,7 +186,7 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
     }
     if args.iter().any(|a| a == "--help" || a == "-h") {
         println!(
-            "{} — {}\n\nusage: {} --graph GRAPH.toml --node ID [node args]\n       {} --contract",
+            "{} — {}\n\nusage: {} --graph GRAPH.toml --node ID [--host HOST] [node args]\n       {} --contract",
             contract.kind, contract.summary, contract.kind, contract.kind
         );
         return ExitCode::SUCCESS;
@@ -216,12 +218,14 @@ impl NodeContext {
     fn from_args(contract: Contract, args: Vec<String>) -> Result<NodeContext> {
         let mut graph_path = std::env::var(env::GRAPH).ok();
         let mut node_id = std::env::var(env::NODE).ok();
+        let mut host = std::env::var(env::HOST).ok();
         let mut rest = vec![];
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
             match a.as_str() {
                 "--graph" => graph_path = it.next(),
                 "--node" => node_id = it.next(),
+                "--host" => host = it.next(),
                 _ => rest.push(a),
             }
         }
@@ -236,14 +240,10 @@ impl NodeContext {
         })?;
         let epoch = parse_env(env::EPOCH)?.unwrap_or(0);
         let frame_limit = parse_env(env::MAX_FRAMES)?;
-        NodeContext::new(
-            Graph::load(graph_path)?,
-            &node_id,
-            contract,
-            epoch,
-            frame_limit,
-            rest,
-        )
+        let graph = Graph::load(graph_path)?
+            .view_for(host.as_deref())
+            .map_err(Error::Usage)?;
+        NodeContext::new(graph, &node_id, contract, epoch, frame_limit, rest)
     }
 
     /// Set up a node of `graph` in this process (what [`run_node`] does after parsing args).
@@ -274,8 +274,9 @@ impl NodeContext {
         }
         stop_requested(); // installs iceoryx2's signal handler before any work starts
         transport::quiet_iceoryx2();
-        let iox = transport::create_iox_node(&transport::iox_node_name(graph.name(), node_id))?;
-        let stats_pub = transport::open_stats_service(&iox, graph.name(), node_id)?
+        let namespace = graph.shm_namespace();
+        let iox = transport::create_iox_node(&transport::iox_node_name(&namespace, node_id))?;
+        let stats_pub = transport::open_stats_service(&iox, &namespace, node_id)?
             .publisher_builder()
             .create()
             .map_err(|e| Error::transport("cannot create stats publisher", e))?;
@@ -504,12 +505,49 @@ impl NodeContext {
             })?
             .get_ref()
             .clone();
-        if let Some(existing) = self.outputs.borrow().iter().find(|o| o.name == name) {
+        self.open_output(self.id().to_string(), name, spec)
+    }
+
+    /// Publish on behalf of a node of another host (`port` = `"node/output"`): the output
+    /// a multi-host link republishes, under the remote producer's own service, so local
+    /// consumers read it as if the producer ran here.
+    pub fn remote_output(&self, port: &str) -> Result<Output> {
+        let (node, name) =
+            split_port(port).ok_or_else(|| Error::Port(format!("{port:?} is not node/output")))?;
+        let producer = self.graph.node(node).filter(|n| n.remote).ok_or_else(|| {
+            Error::Port(format!(
+                "{node:?} is not a node of another host in this host's view of the graph"
+            ))
+        })?;
+        let spec = producer
+            .outputs
+            .get(name)
+            .ok_or_else(|| Error::Port(format!("{port} is not declared")))?
+            .get_ref()
+            .clone();
+        self.open_output(node.to_string(), name, spec)
+    }
+
+    /// Count frames this node lost without an iceoryx2 queue noticing: `remote` for frames
+    /// lost between hosts, `malformed` for messages rejected on arrival.
+    pub fn count_dropped(&self, remote: u64, malformed: u64) {
+        let mut s = self.shared.stats.borrow_mut();
+        s.dropped_remote += remote;
+        s.dropped_malformed += malformed;
+    }
+
+    fn open_output(&self, node: String, name: &str, spec: OutputSpec) -> Result<Output> {
+        if let Some(existing) = self
+            .outputs
+            .borrow()
+            .iter()
+            .find(|o| o.node == node && o.name == name)
+        {
             return Ok(Output {
                 inner: existing.clone(),
             });
         }
-        let config = EdgeConfig::for_output(&self.graph, self.id(), name)?;
+        let config = EdgeConfig::for_output(&self.graph, &node, name)?;
         let drops = self.shared.backpressure_drops.clone();
         let port = ProducerPort::open(&self.iox, config, move || {
             if stop_requested() {
@@ -526,6 +564,7 @@ impl NodeContext {
             counts.len() - 1
         };
         let inner = Rc::new(OutputInner {
+            node,
             name: name.into(),
             spec,
             port,
@@ -695,6 +734,8 @@ pub struct ReplayClock {
 }
 
 struct OutputInner {
+    /// The producing node: this one, or a remote one a link republishes.
+    node: String,
     name: String,
     spec: OutputSpec,
     port: ProducerPort,

@@ -23,6 +23,8 @@ pub struct NodeStats {
     pub dropped_backpressure: u64,
     /// Received tensors rejected as malformed (bad header, wrong dtype or shape).
     pub dropped_malformed: u64,
+    /// Lost between hosts: sequence gaps on a Zenoh link, or frames no remote host took.
+    pub dropped_remote: u64,
     /// Acquisition-to-publish latency of this node's outputs (for sinks: to receive).
     pub latency_p50_ns: u64,
     pub latency_p99_ns: u64,
@@ -41,6 +43,8 @@ impl NodeStats {
             + self.dropped_stale
             + self.dropped_unmatched
             + self.dropped_backpressure
+            + self.dropped_malformed
+            + self.dropped_remote
     }
 
     /// Frames this node handled: published, or received for a sink.

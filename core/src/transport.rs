@@ -96,7 +96,7 @@ impl EdgeConfig {
             (None, None) => (DYNAMIC_INITIAL_BYTES, true),
         };
         Ok(EdgeConfig {
-            service: data_service_name(graph.name(), node, output),
+            service: data_service_name(&graph.shm_namespace(), node, output),
             max_subscribers: consumers.len() + SPARE_SUBSCRIBERS,
             buffer,
             // Alignment holds samples while waiting for partner frames.

@@ -112,7 +112,83 @@ pub fn check_structure(graph: &Graph) -> Diagnostics {
         }
     }
     check_cycles(graph, &mut rep);
+    check_hosts(graph, &mut rep);
     rep.out
+}
+
+/// Every node runs on a declared host, and every host another one reads from has an
+/// endpoint to connect to.
+fn check_hosts(graph: &Graph, rep: &mut Reporter) {
+    let hosts = &graph.spec.hosts;
+    for (name, h) in hosts {
+        if !valid_ident(name) {
+            rep.error(
+                h.span(),
+                format!("hosts.{name}"),
+                format!("invalid host name {name:?}: {IDENT_RULE}"),
+            );
+        }
+    }
+    let declared = || hosts.keys().cloned().collect::<Vec<_>>().join(", ");
+    if let Some(d) = &graph.spec.graph.get_ref().default_host
+        && !hosts.contains_key(d.get_ref())
+    {
+        rep.error(
+            d.span(),
+            "graph.default_host",
+            format!("no host {:?} in [hosts] ({})", d.get_ref(), declared()),
+        );
+    }
+    for n in graph.nodes() {
+        let key = format!("node.{}", n.id.get_ref());
+        if let Some(h) = &n.host
+            && !hosts.contains_key(h.get_ref())
+        {
+            let why = if hosts.is_empty() {
+                "the graph declares no [hosts]".to_string()
+            } else {
+                format!("[hosts] declares {}", declared())
+            };
+            rep.error(
+                h.span(),
+                format!("{key}.host"),
+                format!("unknown host {:?}: {why}", h.get_ref()),
+            );
+            continue;
+        }
+        if !hosts.is_empty() && graph.host_of(n).is_none() {
+            rep.error(
+                n.id.span(),
+                format!("{key}.host"),
+                "the graph spans hosts: give the node a `host` or set [graph].default_host",
+            );
+            continue;
+        }
+        for (iname, input) in &n.inputs {
+            let Some(from) = &input.get_ref().0.from else {
+                continue;
+            };
+            let Some(producer) = split_port(from.get_ref()).and_then(|(p, _)| graph.node(p)) else {
+                continue;
+            };
+            let (ph, ch) = (graph.host_of(producer), graph.host_of(n));
+            if let Some(ph) = ph
+                && ph != ch.unwrap_or_default()
+                && hosts
+                    .get(ph)
+                    .is_some_and(|h| h.get_ref().endpoint.is_none())
+            {
+                rep.error(
+                    input.span(),
+                    format!("{key}.inputs.{iname}"),
+                    format!(
+                        "{} runs on host {ph:?}, which has no `endpoint` in [hosts.{ph}] for this host to connect to",
+                        from.get_ref()
+                    ),
+                );
+            }
+        }
+    }
 }
 
 fn check_output(

@@ -3,11 +3,12 @@
 pub mod check;
 pub mod diag;
 pub mod dot;
+pub mod hosts;
 pub mod spec;
 
 pub use diag::{Diagnostic, Diagnostics, Severity};
 pub use spec::{
-    AlignPolicy, AlignSpec, Dim, GraphSpec, InputTable, NodeSpec, OutputSpec, Overflow,
+    AlignPolicy, AlignSpec, Dim, GraphSpec, HostSpec, InputTable, NodeSpec, OutputSpec, Overflow,
     RestartPolicy, RestartSpec, WakeMode,
 };
 
@@ -33,6 +34,8 @@ pub struct Graph {
     pub spec: GraphSpec,
     /// Warnings found while loading (errors make loading fail).
     pub warnings: Diagnostics,
+    /// For a multi-host graph, the host whose view this is ([`Graph::view_for`]).
+    pub host: Option<String>,
 }
 
 /// One consumer of an output: the node, its input name, and the input's settings.
@@ -61,6 +64,7 @@ impl Graph {
             source,
             spec,
             warnings: Diagnostics::default(),
+            host: None,
         };
         let diags = check::check_structure(&graph);
         if diags.has_errors() {

@@ -12,8 +12,26 @@ use toml::Spanned;
 #[serde(deny_unknown_fields)]
 pub struct GraphSpec {
     pub graph: Spanned<GraphMeta>,
+    /// Machines of a graph split across hosts (none: everything runs on this one).
+    #[serde(default)]
+    pub hosts: BTreeMap<String, Spanned<HostSpec>>,
     #[serde(default)]
     pub node: Vec<Spanned<NodeSpec>>,
+}
+
+/// One machine of a multi-host graph. Edges between hosts travel over Zenoh; edges within
+/// a host stay on iceoryx2.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostSpec {
+    /// The Zenoh endpoint this host's outputs are served on, which other hosts connect to
+    /// (`tcp/10.0.0.5:7447`, `tls/gpu.local:7447`). Needed when another host consumes them.
+    #[serde(default)]
+    pub endpoint: Option<Spanned<String>>,
+    /// A Zenoh config file (json5, relative to the graph file) for this host's links: TLS,
+    /// user/password authentication, access control. See `zenoh/` for templates.
+    #[serde(default)]
+    pub zenoh_config: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -23,6 +41,9 @@ pub struct GraphMeta {
     pub name: Spanned<String>,
     #[serde(default)]
     pub description: String,
+    /// The host of nodes without `host` in a multi-host graph.
+    #[serde(default)]
+    pub default_host: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -50,6 +71,13 @@ pub struct NodeSpec {
     /// Ask the executable for its contract (`--contract`) when checking the graph.
     #[serde(default = "yes")]
     pub contract: bool,
+    /// The `[hosts]` entry this node runs on (multi-host graphs).
+    #[serde(default)]
+    pub host: Option<Spanned<String>>,
+    /// In a host's view of a multi-host graph: a node of another host whose outputs arrive
+    /// over Zenoh. It is not started here, and its inputs are not part of this view.
+    #[serde(skip)]
+    pub remote: bool,
 }
 
 fn yes() -> bool {

@@ -94,18 +94,19 @@ struct Proc {
 pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     stop_requested(); // install the signal handler first
     transport::quiet_iceoryx2();
-    ensure_not_running(graph.name())?;
+    let namespace = graph.shm_namespace();
+    ensure_not_running(&namespace)?;
     let cleaned = transport::cleanup_dead_nodes();
     if cleaned > 0 {
         tracing::info!("removed stale shared memory of {cleaned} dead iceoryx2 node(s)");
     }
     let graph_path = std::fs::canonicalize(&graph.path)?;
-    let iox = transport::create_iox_node(&supervisor_node_name(graph.name()))?;
+    let iox = transport::create_iox_node(&supervisor_node_name(&namespace))?;
     let mut procs = Vec::new();
-    for n in start_order(graph) {
+    for n in start_order(graph).into_iter().filter(|n| !n.remote) {
         let id = n.id.get_ref().clone();
         let exe = check::resolve_exec(graph, n.exec.get_ref()).map_err(Error::Usage)?;
-        let stats_sub = transport::open_stats_service(&iox, graph.name(), &id)?
+        let stats_sub = transport::open_stats_service(&iox, &namespace, &id)?
             .subscriber_builder()
             .create()
             .map_err(|e| Error::transport("cannot subscribe to node statistics", e))?;
@@ -166,6 +167,9 @@ impl Supervisor<'_> {
             .env(node::env::NODE, &p.id)
             .env(node::env::EPOCH, p.epoch.to_string())
             .env(node::env::SUPERVISED, "1");
+        if let Some(h) = self.graph.host() {
+            cmd.env(node::env::HOST, h);
+        }
         for (k, v) in &spec.env {
             cmd.env(k, v.get_ref());
         }

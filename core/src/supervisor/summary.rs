@@ -17,6 +17,7 @@ pub struct Carried {
     pub dropped_unmatched: u64,
     pub dropped_backpressure: u64,
     pub dropped_malformed: u64,
+    pub dropped_remote: u64,
     /// CPU time of reaped processes, as the kernel accounted it.
     pub cpu: Duration,
     pub peak_rss_kb: u64,
@@ -33,6 +34,7 @@ impl Carried {
         self.dropped_unmatched += s.dropped_unmatched;
         self.dropped_backpressure += s.dropped_backpressure;
         self.dropped_malformed += s.dropped_malformed;
+        self.dropped_remote += s.dropped_remote;
         self.span(s);
     }
 
@@ -51,6 +53,7 @@ impl Carried {
             + self.dropped_unmatched
             + self.dropped_backpressure
             + self.dropped_malformed
+            + self.dropped_remote
     }
 
     pub fn add_process(&mut self, r: &Reaped) {
@@ -81,6 +84,8 @@ pub struct NodeSummary {
     pub dropped_backpressure: u64,
     /// Received tensors rejected as malformed.
     pub dropped_malformed: u64,
+    /// Lost between hosts (sequence gaps on a Zenoh link) or not taken by a remote host.
+    pub dropped_remote: u64,
     /// Total CPU time of the node's processes.
     pub cpu_ms: f64,
 }
@@ -115,6 +120,7 @@ impl NodeSummary {
             dropped_unmatched: carried.dropped_unmatched + last.dropped_unmatched,
             dropped_backpressure: carried.dropped_backpressure + last.dropped_backpressure,
             dropped_malformed: carried.dropped_malformed + last.dropped_malformed,
+            dropped_remote: carried.dropped_remote + last.dropped_remote,
             cpu_ms,
         }
     }

@@ -1,0 +1,370 @@
+//! Multi-host graphs: which host runs which node, and one host's view of the graph.
+//!
+//! A host's view keeps its own nodes and adds the two ends of its Zenoh links:
+//! - `@export` ([`EXPORT_NODE`], the `gradeflow-bridge` binary) consumes every local output
+//!   that another host reads and serves it on this host's endpoint;
+//! - `@import` ([`IMPORT_NODE`], `gradeflow-bridge-import`) subscribes to the remote outputs
+//!   this host reads and publishes them into local shared memory under their producers'
+//!   names, so local consumers cannot tell a remote producer from a local one.
+//!
+//! Producers of those remote outputs stay in the view as `remote` nodes (declared ports,
+//! nothing started). Every process of a host builds the same view from the same file, so
+//! they derive the same iceoryx2 services; the view's services live under
+//! `gradeflow/<graph>@<host>/…`, so two hosts of one graph may even share a machine.
+
+use super::spec::{InputSpec, InputTable, NodeSpec, Overflow, RestartPolicy, RestartSpec};
+use super::{Graph, split_port};
+use std::collections::BTreeMap;
+use toml::Spanned;
+
+pub const EXPORT_NODE: &str = "@export";
+pub const IMPORT_NODE: &str = "@import";
+pub const EXPORT_EXEC: &str = "gradeflow-bridge";
+pub const IMPORT_EXEC: &str = "gradeflow-bridge-import";
+
+fn synthetic<T>(v: T) -> Spanned<T> {
+    Spanned::new(0..0, v)
+}
+
+impl Graph {
+    /// Whether the graph declares `[hosts]`.
+    pub fn is_multi_host(&self) -> bool {
+        !self.spec.hosts.is_empty()
+    }
+
+    /// The host this view is of (`None` for a single-host graph).
+    pub fn host(&self) -> Option<&str> {
+        self.host.as_deref()
+    }
+
+    /// The host `node` runs on: its `host`, else `[graph].default_host`.
+    pub fn host_of<'a>(&'a self, node: &'a NodeSpec) -> Option<&'a str> {
+        node.host
+            .as_ref()
+            .or(self.spec.graph.get_ref().default_host.as_ref())
+            .map(|h| h.get_ref().as_str())
+    }
+
+    /// Namespace of this view's iceoryx2 services and nodes.
+    pub fn shm_namespace(&self) -> String {
+        match &self.host {
+            Some(h) => format!("{}@{h}", self.name()),
+            None => self.name().to_string(),
+        }
+    }
+
+    /// The graph as `host` runs it (`None`: the default host). A single-host graph is its
+    /// own view.
+    pub fn view_for(self, host: Option<&str>) -> Result<Graph, String> {
+        if !self.is_multi_host() {
+            return match host {
+                Some(h) => Err(format!(
+                    "{}: --host {h:?} given, but the graph declares no [hosts]",
+                    self.path.display()
+                )),
+                None => Ok(self),
+            };
+        }
+        let host = match host {
+            Some(h) => h.to_string(),
+            None => self
+                .spec
+                .graph
+                .get_ref()
+                .default_host
+                .as_ref()
+                .map(|h| h.get_ref().clone())
+                .ok_or_else(|| {
+                    format!(
+                        "{}: the graph spans hosts ({}); pass --host or set [graph].default_host",
+                        self.path.display(),
+                        self.spec
+                            .hosts
+                            .keys()
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                })?,
+        };
+        if !self.spec.hosts.contains_key(&host) {
+            return Err(format!(
+                "{}: no host {host:?} in [hosts] ({})",
+                self.path.display(),
+                self.spec
+                    .hosts
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+        Ok(self.local_view(&host))
+    }
+
+    fn local_view(&self, host: &str) -> Graph {
+        let local = |n: &NodeSpec| self.host_of(n) == Some(host);
+        // Ports crossing hosts, with the deepest queue any consumer asked for.
+        let mut exports: BTreeMap<String, (usize, Vec<String>)> = BTreeMap::new();
+        let mut imports: BTreeMap<String, String> = BTreeMap::new(); // port -> producer host
+        for n in self.nodes() {
+            for input in n.inputs.values() {
+                let table = &input.get_ref().0;
+                let Some(from) = &table.from else { continue };
+                let Some((src, _)) = split_port(from.get_ref()) else {
+                    continue;
+                };
+                let Some(producer) = self.node(src) else {
+                    continue;
+                };
+                let (p_local, c_local) = (local(producer), local(n));
+                if p_local && !c_local {
+                    let (q, hosts) = exports.entry(from.get_ref().clone()).or_default();
+                    *q = (*q).max(table.queue);
+                    let h = self.host_of(n).unwrap_or_default().to_string();
+                    if !hosts.contains(&h) {
+                        hosts.push(h);
+                    }
+                } else if !p_local && c_local {
+                    let h = self.host_of(producer).unwrap_or_default().to_string();
+                    imports.insert(from.get_ref().clone(), h);
+                }
+            }
+        }
+        let mut spec = self.spec.clone();
+        let imported_nodes: Vec<&str> = imports
+            .keys()
+            .filter_map(|p| split_port(p).map(|(n, _)| n))
+            .collect();
+        spec.node.retain(|n| {
+            let n = n.get_ref();
+            local(n) || imported_nodes.contains(&n.id.get_ref().as_str())
+        });
+        for n in &mut spec.node {
+            let n = n.get_mut();
+            if !local(n) {
+                n.remote = true;
+                n.inputs.clear();
+            }
+        }
+        let host_spec = self.spec.hosts[host].get_ref();
+        let zenoh_config = host_spec
+            .zenoh_config
+            .as_ref()
+            .map(|c| toml::Value::String(c.get_ref().clone()));
+        let link_restart = Some(synthetic(RestartSpec {
+            policy: RestartPolicy::OnFailure,
+            ..RestartSpec::default()
+        }));
+        if !exports.is_empty() {
+            let mut params = BTreeMap::new();
+            params.insert("link".to_string(), synthetic(toml::Value::Boolean(true)));
+            if let Some(e) = &host_spec.endpoint {
+                params.insert(
+                    "listen".to_string(),
+                    synthetic(toml::Value::Array(vec![toml::Value::String(
+                        e.get_ref().clone(),
+                    )])),
+                );
+            }
+            if let Some(c) = &zenoh_config {
+                params.insert("zenoh_config".to_string(), synthetic(c.clone()));
+            }
+            let importers = exports
+                .iter()
+                .map(|(port, (_, hosts))| {
+                    let hosts = hosts.iter().cloned().map(toml::Value::String).collect();
+                    (port.clone(), toml::Value::Array(hosts))
+                })
+                .collect();
+            params.insert(
+                "importers".to_string(),
+                synthetic(toml::Value::Table(importers)),
+            );
+            let inputs = exports
+                .iter()
+                .map(|(port, (queue, _))| {
+                    let table = InputTable {
+                        from: Some(synthetic(port.clone())),
+                        queue: *queue,
+                        overflow: Overflow::Block,
+                        required: false,
+                        dtype: None,
+                        shape: None,
+                    };
+                    (port.clone(), synthetic(InputSpec(table)))
+                })
+                .collect();
+            spec.node.push(synthetic(link_node(
+                EXPORT_NODE,
+                EXPORT_EXEC,
+                host,
+                params,
+                inputs,
+                link_restart.clone(),
+            )));
+        }
+        if !imports.is_empty() {
+            let mut params = BTreeMap::new();
+            let ports = imports.keys().cloned().map(toml::Value::String).collect();
+            params.insert("imports".to_string(), synthetic(toml::Value::Array(ports)));
+            let mut endpoints: Vec<toml::Value> = vec![];
+            for h in imports.values() {
+                if let Some(e) = self
+                    .spec
+                    .hosts
+                    .get(h)
+                    .and_then(|s| s.get_ref().endpoint.as_ref())
+                {
+                    let v = toml::Value::String(e.get_ref().clone());
+                    if !endpoints.contains(&v) {
+                        endpoints.push(v);
+                    }
+                }
+            }
+            params.insert(
+                "connect".to_string(),
+                synthetic(toml::Value::Array(endpoints)),
+            );
+            if let Some(c) = &zenoh_config {
+                params.insert("zenoh_config".to_string(), synthetic(c.clone()));
+            }
+            spec.node.push(synthetic(link_node(
+                IMPORT_NODE,
+                IMPORT_EXEC,
+                host,
+                params,
+                BTreeMap::new(),
+                link_restart,
+            )));
+        }
+        Graph {
+            path: self.path.clone(),
+            source: self.source.clone(),
+            spec,
+            warnings: self.warnings.clone(),
+            host: Some(host.to_string()),
+        }
+    }
+}
+
+fn link_node(
+    id: &str,
+    exec: &str,
+    host: &str,
+    params: BTreeMap<String, Spanned<toml::Value>>,
+    inputs: BTreeMap<String, Spanned<InputSpec>>,
+    restart: Option<Spanned<RestartSpec>>,
+) -> NodeSpec {
+    NodeSpec {
+        id: synthetic(id.to_string()),
+        exec: synthetic(exec.to_string()),
+        args: vec![],
+        env: BTreeMap::new(),
+        params,
+        inputs,
+        outputs: BTreeMap::new(),
+        restart,
+        wake: Default::default(),
+        align: None,
+        contract: true,
+        host: Some(synthetic(host.to_string())),
+        remote: false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SPLIT: &str = r#"
+[graph]
+name = "g"
+default_host = "robot"
+[hosts.robot]
+endpoint = "tcp/127.0.0.1:7447"
+[hosts.gpu]
+endpoint = "tcp/127.0.0.1:7448"
+[[node]]
+id = "src"
+exec = "gradeflow-tick"
+[node.outputs.tick]
+dtype = "u64"
+shape = [1]
+[[node]]
+id = "heavy"
+host = "gpu"
+exec = "gradeflow-passthrough"
+inputs = { in = { from = "src/tick", queue = 7 } }
+[node.outputs.out]
+dtype = "u64"
+shape = [1]
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { a = "heavy/out", b = "src/tick" }
+"#;
+
+    fn ids(g: &Graph) -> Vec<(String, bool)> {
+        g.nodes()
+            .map(|n| (n.id.get_ref().clone(), n.remote))
+            .collect()
+    }
+
+    #[test]
+    fn each_host_sees_its_nodes_their_remote_producers_and_its_link_ends() {
+        let g = Graph::parse("split.toml", SPLIT.to_string()).unwrap();
+        let robot = g.clone().view_for(None).unwrap();
+        assert_eq!(robot.shm_namespace(), "g@robot");
+        assert_eq!(
+            ids(&robot),
+            [
+                ("src", false),
+                ("heavy", true),
+                ("sink", false),
+                (EXPORT_NODE, false),
+                (IMPORT_NODE, false)
+            ]
+            .map(|(i, r)| (i.to_string(), r))
+        );
+        // The local sink is the only graph consumer of src/tick besides the export.
+        assert_eq!(robot.consumers("src", "tick").len(), 2);
+        let export = robot.node(EXPORT_NODE).unwrap();
+        assert_eq!(export.inputs["src/tick"].get_ref().0.queue, 7);
+        assert_eq!(
+            export.params["importers"].get_ref().to_string(),
+            r#"{ "src/tick" = ["gpu"] }"#
+        );
+        let import = robot.node(IMPORT_NODE).unwrap();
+        assert_eq!(
+            import.params["connect"].get_ref().to_string(),
+            r#"["tcp/127.0.0.1:7448"]"#
+        );
+
+        let gpu = g.clone().view_for(Some("gpu")).unwrap();
+        assert_eq!(gpu.shm_namespace(), "g@gpu");
+        assert!(
+            gpu.node("sink").is_none(),
+            "nodes no one here reads are left out"
+        );
+        assert!(gpu.node("src").unwrap().remote);
+        assert!(gpu.node("src").unwrap().inputs.is_empty());
+        assert_eq!(gpu.consumers("src", "tick").len(), 1);
+        assert!(g.clone().view_for(Some("moon")).is_err());
+    }
+
+    #[test]
+    fn a_single_host_graph_is_its_own_view() {
+        let text = SPLIT
+            .replace("default_host = \"robot\"", "")
+            .replace("host = \"gpu\"\n", "");
+        let text = text.split("[hosts.robot]").next().unwrap().to_string()
+            + &text[text.find("[[node]]").unwrap()..];
+        let g = Graph::parse("one.toml", text).unwrap();
+        assert_eq!(g.shm_namespace(), "g");
+        assert!(g.clone().view_for(Some("gpu")).is_err());
+        let v = g.view_for(None).unwrap();
+        assert_eq!(v.host(), None);
+        assert_eq!(v.spec.node.len(), 3);
+    }
+}
