@@ -22,6 +22,8 @@ use std::time::{Duration, Instant};
 
 #[derive(Subcommand)]
 pub enum BenchCmd {
+    /// What the Zenoh bridge costs: local edge latency, CPU, remote hop latency.
+    Bridge(crate::bench_bridge::BridgeArgs),
     /// Inter-process latency and throughput: SDK vs raw iceoryx2 vs Unix socket.
     Ipc(IpcArgs),
 }
@@ -119,7 +121,10 @@ struct Record {
 }
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
-    let BenchCmd::Ipc(args) = cmd;
+    let args = match cmd {
+        BenchCmd::Ipc(args) => args,
+        BenchCmd::Bridge(args) => return crate::bench_bridge::run(args),
+    };
     let sizes: Vec<usize> = args
         .sizes
         .iter()
@@ -547,14 +552,14 @@ fn parse_size(s: &str) -> Result<usize> {
     Ok(n * mult)
 }
 
-fn tempdir() -> Result<PathBuf> {
+pub fn tempdir() -> Result<PathBuf> {
     let dir = std::env::temp_dir().join(format!("gradeflow-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     Ok(dir)
 }
 
 /// CPU model and core count, so published figures name their machine.
-fn machine() -> String {
+pub fn machine() -> String {
     let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
     let model = cpuinfo
         .lines()

@@ -1,8 +1,10 @@
 //! `gradeflow`: check, draw, run and benchmark dataflow graphs.
 
 mod bench;
+mod bench_bridge;
 mod eval;
 mod fake_dca1000;
+mod monitor;
 mod recording;
 mod simulate;
 mod spectrum;
@@ -44,6 +46,9 @@ pub struct RunArgs {
     /// Grace period for nodes to stop after SIGTERM, in milliseconds.
     #[arg(long, default_value_t = 1500)]
     grace_ms: u64,
+    /// Of a graph split across hosts, run this host's nodes (default: `[graph].default_host`).
+    #[arg(long)]
+    host: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -79,6 +84,8 @@ enum Cmd {
     Spectrum(spectrum::SpectrumArgs),
     /// Stream simulated frames to a capture like a DCA1000 would, optionally with faults.
     FakeDca1000(fake_dca1000::FakeArgs),
+    /// Watch a running graph from any machine through its Zenoh bridge.
+    Monitor(monitor::MonitorArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -126,6 +133,7 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
         Cmd::Eval(args) => eval::run(args),
         Cmd::Spectrum(args) => spectrum::run(args),
         Cmd::FakeDca1000(args) => fake_dca1000::run(args),
+        Cmd::Monitor(args) => monitor::run(args),
         Cmd::Bench { what } => bench::run(what),
         Cmd::BenchPeer(args) => bench::peer(args),
     }
@@ -146,7 +154,30 @@ fn run_graph(g: &Graph, args: &RunArgs) -> Result<ExitCode> {
         grace: Duration::from_millis(args.grace_ms),
         ..RunOptions::default()
     };
-    let (outcome, report) = supervisor::run(g, &opts)?;
+    let view = match g.clone().view_for(args.host.as_deref()) {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    if let Some(h) = view.host() {
+        let remote: Vec<&str> = view
+            .nodes()
+            .filter(|n| n.remote)
+            .map(|n| n.id.get_ref().as_str())
+            .collect();
+        tracing::info!(
+            "host {h:?} of graph {:?}; from other hosts: {}",
+            g.name(),
+            if remote.is_empty() {
+                "none".to_string()
+            } else {
+                remote.join(", ")
+            }
+        );
+    }
+    let (outcome, report) = supervisor::run(&view, &opts)?;
     if let Some(path) = &args.summary {
         let json = serde_json::to_string_pretty(&report)?;
         std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;

@@ -1,0 +1,161 @@
+//! `gradeflow-bridge-import`: the receiving end of a multi-host link (the supervisor adds it
+//! as `@import`). It subscribes to the outputs of other hosts that nodes here read and
+//! publishes each into local shared memory under its producer's own service, with the
+//! producer's frame id, acquisition time and flags. Frames lost on the way (gaps in the
+//! producer's sequence numbers) and malformed messages are counted; end-of-stream is
+//! passed on.
+//!
+//! It never listens: it only connects to the producing hosts' endpoints named in the graph
+//! file, so no other peer can reach the session that writes into the graph. Access
+//! control is enforced where peers connect in (exports, bridges), which is also the only
+//! side that learns a connecting peer's user name.
+
+use gradeflow_bridge::keys;
+use gradeflow_bridge::session::ZenohOptions;
+use gradeflow_core::prelude::*;
+use gradeflow_core::wire;
+use std::process::ExitCode;
+use std::sync::mpsc;
+use std::time::Duration;
+use zenoh::Wait;
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-bridge-import",
+        "publishes outputs of other hosts, received over Zenoh, into this host's graph",
+    )
+    .param(
+        ParamContract::array("imports")
+            .help("ports (node/output) of other hosts to republish here"),
+    )
+    .param(
+        ParamContract::array("connect")
+            .default(serde_json::json!([]))
+            .help("Zenoh endpoints of the producing hosts"),
+    )
+    .param(
+        ParamContract::string("zenoh_config")
+            .default("")
+            .help("Zenoh json5 config file, relative to the graph"),
+    )
+    .param(
+        ParamContract::int("queue")
+            .default(8)
+            .help("messages held between Zenoh and shared memory; when full, Zenoh back-pressure reaches the sender"),
+    );
+    run_node(contract, import)
+}
+
+struct Port {
+    name: String,
+    out: Output,
+    /// (epoch, seq) of the producer's last message.
+    last: Option<(u32, u64)>,
+    ended: bool,
+}
+
+fn import(ctx: &mut NodeContext) -> Result<()> {
+    let imports: Vec<String> = ctx.param("imports")?;
+    let queue: usize = ctx.param("queue")?;
+    let config: String = ctx.param("zenoh_config")?;
+    let options = ZenohOptions {
+        config: (!config.is_empty()).then(|| ctx.graph().dir().join(config)),
+        listen: vec![],
+        connect: ctx.param("connect")?,
+    };
+    let graph = ctx.graph().name().to_string();
+    let host = ctx.graph().host().unwrap_or("local").to_string();
+    let mut ports = imports
+        .iter()
+        .map(|p| {
+            Ok(Port {
+                name: p.clone(),
+                out: ctx.remote_output(p)?,
+                last: None,
+                ended: false,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+
+    let session = options.open_outbound_only().map_err(Error::Usage)?;
+    // One bounded queue for all ports: a full queue blocks Zenoh's receiving thread, which
+    // is how back-pressure reaches the sending host.
+    let (tx, rx) = mpsc::sync_channel::<(usize, Vec<u8>)>(queue.max(1));
+    let mut subscribers = vec![];
+    let mut tokens = vec![];
+    for (i, p) in ports.iter().enumerate() {
+        let key = keys::port_key(&graph, &p.name);
+        let tx = tx.clone();
+        let sub = session
+            .declare_subscriber(&key)
+            .callback(move |sample| {
+                let _ = tx.send((i, sample.payload().to_bytes().into_owned()));
+            })
+            .wait()
+            .map_err(|e| Error::Usage(format!("cannot subscribe to {key}: {e}")))?;
+        subscribers.push(sub);
+        let token = session
+            .liveliness()
+            .declare_token(keys::import_key(&graph, &p.name, &host))
+            .wait()
+            .map_err(|e| Error::Usage(format!("cannot declare liveliness for {key}: {e}")))?;
+        tokens.push(token);
+    }
+    drop(tx);
+    tracing::info!("importing {} over Zenoh", imports.join(", "));
+    while ctx.running() && ports.iter().any(|p| !p.ended) {
+        let (i, bytes) = match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(m) => m,
+            Err(mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        };
+        let p = &mut ports[i];
+        let (h, payload) = match wire::decode(&bytes) {
+            Ok(m) => m,
+            Err(e) => {
+                tracing::warn!("{}: malformed message: {e}", p.name);
+                ctx.count_dropped(0, 1);
+                continue;
+            }
+        };
+        if let Some((epoch, seq)) = p.last
+            && epoch == h.epoch
+            && h.seq > seq + 1
+        {
+            ctx.count_dropped(h.seq - seq - 1, 0);
+        }
+        p.last = Some((h.epoch, h.seq));
+        if h.is_end_of_stream() {
+            p.ended = true;
+            p.out.finish()?;
+            continue;
+        }
+        if h.dtype() != Some(p.out.spec().dtype) {
+            tracing::warn!(
+                "{}: a {:?} tensor arrived for a port declared {}",
+                p.name,
+                h.dtype(),
+                p.out.spec().dtype
+            );
+            ctx.count_dropped(0, 1);
+            continue;
+        }
+        let meta = FrameMeta {
+            frame_id: h.frame_id,
+            acq_time_ns: h.acq_time_ns,
+            flags: h.flags,
+        };
+        if let Err(e) = p
+            .out
+            .publish(meta, h.shape(), |buf| buf.copy_from_slice(payload))
+        {
+            // A tensor that does not fit the declared port was sent by a peer that does not
+            // share this graph file.
+            tracing::warn!("{}: {e}", p.name);
+            ctx.count_dropped(0, 1);
+        }
+    }
+    drop(subscribers);
+    let _ = session.close().wait();
+    Ok(())
+}

@@ -1,0 +1,459 @@
+//! `gradeflow-bridge`: republishes graph outputs over Zenoh under
+//! `gradeflow/<graph>/<node>/<output>` (see [`gradeflow_bridge::keys`]) as raw tensors, ROS 2
+//! images, PNG previews and JSON; answers `…/latest` and `gradeflow/<graph>/@status`
+//! queries; declares a liveliness token per running node. It is one more iceoryx2
+//! subscriber: it encodes a format only while a remote subscriber matches it.
+//!
+//! With `link = true` it is the sending end of a multi-host graph (the supervisor adds it as
+//! `@export`): raw tensors only, lossless (Zenoh back-pressure reaches the local producer),
+//! and it waits for each importing host before forwarding the first frame.
+
+use gradeflow_bridge::encode::{self, Format};
+use gradeflow_bridge::keys;
+use gradeflow_bridge::session::{DEFAULT_ENDPOINT, ZenohOptions};
+use gradeflow_bridge::status::StatusBoard;
+use gradeflow_core::graph::{OutputSpec, split_port};
+use gradeflow_core::prelude::*;
+use gradeflow_core::wire;
+use std::collections::{BTreeMap, HashMap};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+use zenoh::qos::{CongestionControl, Priority};
+
+fn main() -> ExitCode {
+    let contract = Contract::new(
+        "gradeflow-bridge",
+        "republishes its inputs over Zenoh for remote monitors and hosts",
+    )
+    .any_inputs()
+    .param(
+        ParamContract::array("listen")
+            .default(serde_json::json!([DEFAULT_ENDPOINT]))
+            .help("Zenoh endpoints to listen on (loopback by default)"),
+    )
+    .param(
+        ParamContract::array("connect")
+            .default(serde_json::json!([]))
+            .help("Zenoh endpoints to connect to (a router, another host)"),
+    )
+    .param(
+        ParamContract::string("zenoh_config")
+            .default("")
+            .help("Zenoh json5 config file (TLS, authentication, access control), relative to the graph"),
+    )
+    .param(
+        ParamContract::table("formats")
+            .default(serde_json::json!({}))
+            .help("formats per port, e.g. { \"diffusion/depth\" = [\"raw\", \"image\", \"preview\"] }; others by dtype and shape"),
+    )
+    .param(
+        ParamContract::table("max_hz")
+            .default(serde_json::json!({ "preview": 2.0 }))
+            .help("rate limits per format (raw, image, preview, json) or per key suffix (\"diffusion/depth/preview\")"),
+    )
+    .param(
+        ParamContract::float("max_depth_m")
+            .default(11.18)
+            .help("far end of the depth preview colour map"),
+    )
+    .param(ParamContract::bool("link").default(false).help(
+        "sending end of a multi-host link: raw only, lossless, waits for importers (set by the supervisor)",
+    ))
+    .param(
+        ParamContract::table("importers")
+            .default(serde_json::json!({}))
+            .help("link: hosts that read each port (set by the supervisor)"),
+    );
+    run_node(contract, bridge)
+}
+
+/// One key this bridge publishes.
+struct Channel {
+    port: String,
+    format: Format,
+    key: String,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    matching: Arc<AtomicBool>,
+    min_interval: Duration,
+    last_put: Option<Instant>,
+}
+
+/// The latest frame of each port, for `…/latest` queries.
+type LatestFrames = Arc<Mutex<HashMap<String, (TensorHeader, Vec<u8>)>>>;
+
+fn param_error(name: &str, message: impl Into<String>) -> Error {
+    Error::Param {
+        name: name.into(),
+        message: message.into(),
+    }
+}
+
+fn zenoh_options(ctx: &NodeContext) -> Result<ZenohOptions> {
+    let config: String = ctx.param("zenoh_config")?;
+    Ok(ZenohOptions {
+        config: (!config.is_empty()).then(|| ctx.graph().dir().join(config)),
+        listen: ctx.param("listen")?,
+        connect: ctx.param("connect")?,
+    })
+}
+
+fn bridge(ctx: &mut NodeContext) -> Result<()> {
+    let link: bool = ctx.param("link")?;
+    let graph = ctx.graph().name().to_string();
+    let formats_param: BTreeMap<String, Vec<String>> = ctx.param("formats")?;
+    let max_hz: BTreeMap<String, f64> = ctx.param("max_hz")?;
+    let max_depth: f32 = ctx.param("max_depth_m")?;
+
+    // input name -> port, and each port's declared spec
+    let mut inputs: BTreeMap<String, String> = BTreeMap::new();
+    let mut ports: BTreeMap<String, OutputSpec> = BTreeMap::new();
+    for (name, input) in &ctx.spec().inputs {
+        let Some(from) = input.get_ref().0.from.as_ref() else {
+            continue;
+        };
+        let p = from.get_ref().clone();
+        let (n, o) = split_port(&p).expect("checked when the graph was loaded");
+        let spec = ctx
+            .graph()
+            .output(n, o)
+            .cloned()
+            .ok_or_else(|| Error::Port(format!("{p} is not declared")))?;
+        inputs.insert(name.clone(), p.clone());
+        ports.insert(p, spec);
+    }
+    for p in formats_param.keys() {
+        if !ports.contains_key(p) {
+            return Err(param_error(
+                "formats",
+                format!(
+                    "{p:?} is not one of the bridge's inputs ({})",
+                    ports.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+    }
+
+    let session = zenoh_options(ctx)?.open().map_err(Error::Usage)?;
+    let mut channels = vec![];
+    for (port, spec) in &ports {
+        let formats = match formats_param.get(port) {
+            _ if link => vec![Format::Raw],
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    let f = Format::from_name(n).ok_or_else(|| {
+                        param_error(
+                            "formats",
+                            format!("{port}: unknown format {n:?} (raw, image, preview, json)"),
+                        )
+                    })?;
+                    match f.unsupported(spec) {
+                        Some(why) => Err(param_error("formats", format!("{port}: {why}"))),
+                        None => Ok(f),
+                    }
+                })
+                .collect::<Result<Vec<_>>>()?,
+            None => Format::auto(spec),
+        };
+        for format in formats {
+            let key = keys::format_key(&graph, port, format);
+            let suffix = format.suffix().unwrap_or("raw");
+            let hz = max_hz
+                .get(&format!("{port}/{suffix}"))
+                .or_else(|| max_hz.get(suffix))
+                .copied();
+            let min_interval = match hz {
+                Some(h) if h > 0.0 => Duration::from_secs_f64(1.0 / h),
+                Some(h) => {
+                    return Err(param_error(
+                        "max_hz",
+                        format!("{suffix}: {h} is not a positive rate"),
+                    ));
+                }
+                None => Duration::ZERO,
+            };
+            let publisher = session
+                .declare_publisher(key.clone())
+                .encoding(format.encoding())
+                .congestion_control(if link {
+                    CongestionControl::Block
+                } else {
+                    CongestionControl::Drop
+                })
+                .priority(if link {
+                    Priority::DataHigh
+                } else {
+                    Priority::Data
+                })
+                .express(true)
+                .wait()
+                .map_err(|e| Error::Usage(format!("cannot declare Zenoh publisher {key}: {e}")))?;
+            let matching = Arc::new(AtomicBool::new(
+                publisher
+                    .matching_status()
+                    .wait()
+                    .map(|m| m.matching())
+                    .unwrap_or(false),
+            ));
+            let m = matching.clone();
+            publisher
+                .matching_listener()
+                .callback(move |s| m.store(s.matching(), Ordering::Relaxed))
+                .background()
+                .wait()
+                .map_err(|e| Error::Usage(format!("cannot watch subscribers of {key}: {e}")))?;
+            channels.push(Channel {
+                port: port.clone(),
+                format,
+                key,
+                publisher,
+                matching,
+                min_interval,
+                last_put: None,
+            });
+        }
+    }
+
+    let latest: LatestFrames = Arc::default();
+    let mut queryables = vec![];
+    for ch in &channels {
+        let latest = latest.clone();
+        let (port, format, frame) = (ch.port.clone(), ch.format, node_of(&ch.port));
+        let q = session
+            .declare_queryable(keys::latest_key(&ch.key))
+            .callback(move |query| {
+                let Some((h, payload)) = latest.lock().expect("not poisoned").get(&port).cloned()
+                else {
+                    return;
+                };
+                match render(format, &h, &payload, &frame, max_depth) {
+                    Ok(bytes) => {
+                        let _ = query
+                            .reply(query.key_expr().clone(), bytes)
+                            .encoding(format.encoding())
+                            .wait();
+                    }
+                    Err(e) => {
+                        let _ = query.reply_err(e).wait();
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| Error::Usage(format!("cannot declare queryable for {}: {e}", ch.key)))?;
+        queryables.push(q);
+    }
+    let status_thread = if link {
+        None
+    } else {
+        Some(spawn_status(ctx, &session)?)
+    };
+
+    let mut rx = ctx.inputs_unaligned()?;
+    if link {
+        let importers: BTreeMap<String, Vec<String>> = ctx.param("importers")?;
+        if !wait_for_importers(ctx, &session, &graph, &importers) {
+            return Ok(());
+        }
+    }
+    tracing::info!(
+        "Zenoh bridge: {} keys ({})",
+        channels.len(),
+        channels
+            .iter()
+            .map(|c| c.key.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let mut errors = 0u64;
+    while let Some(set) = rx.recv()? {
+        for (name, x) in set.iter() {
+            let port = &inputs[name];
+            {
+                let mut l = latest.lock().expect("not poisoned");
+                let slot = l
+                    .entry(port.clone())
+                    .or_insert_with(|| (*x.header(), vec![]));
+                slot.0 = *x.header();
+                slot.1.clear();
+                slot.1.extend_from_slice(x.bytes());
+            }
+            for ch in channels.iter_mut().filter(|c| &c.port == port) {
+                if !ch.matching.load(Ordering::Relaxed) {
+                    if link {
+                        // The importing host went away: counted, never blocking the graph.
+                        ctx.count_dropped(1, 0);
+                    }
+                    continue;
+                }
+                if ch.last_put.is_some_and(|t| t.elapsed() < ch.min_interval) {
+                    continue;
+                }
+                match render(ch.format, x.header(), x.bytes(), &node_of(port), max_depth) {
+                    Ok(bytes) => {
+                        ch.last_put = Some(Instant::now());
+                        if let Err(e) = ch.publisher.put(bytes).wait() {
+                            tracing::warn!("{}: put failed: {e}", ch.key);
+                        }
+                    }
+                    Err(e) => {
+                        if errors == 0 {
+                            tracing::warn!("{}: cannot encode: {e}", ch.key);
+                        }
+                        errors += 1;
+                    }
+                }
+            }
+        }
+    }
+    // End-of-stream travels too, so a remote host's consumers finish with ours.
+    for ch in channels.iter().filter(|c| c.format == Format::Raw) {
+        let mut h = TensorHeader::new(ports[&ch.port].dtype, &[0]).expect("rank 1");
+        h.flags = flags::END_OF_STREAM;
+        let mut bytes = vec![];
+        wire::encode(&h, &[], &mut bytes);
+        let _ = ch.publisher.put(bytes).wait();
+    }
+    if let Some((stop, t)) = status_thread {
+        stop.store(true, Ordering::Relaxed);
+        let _ = t.join();
+    }
+    drop(queryables);
+    let _ = session.close().wait();
+    Ok(())
+}
+
+fn node_of(port: &str) -> String {
+    split_port(port)
+        .map(|(n, _)| n.to_string())
+        .unwrap_or_default()
+}
+
+fn render(
+    format: Format,
+    h: &TensorHeader,
+    payload: &[u8],
+    frame: &str,
+    max_depth: f32,
+) -> std::result::Result<Vec<u8>, String> {
+    match format {
+        Format::Raw => {
+            let mut out = vec![];
+            wire::encode(h, payload, &mut out);
+            Ok(out)
+        }
+        Format::RosImage => encode::ros_image(h, payload, frame),
+        Format::Preview => encode::png_preview(h, payload, max_depth),
+        Format::Json => encode::json(h, payload),
+    }
+}
+
+/// Block until every host that imports a port has subscribed to it, so that no frame is
+/// put before anyone can receive it. `false` when stopped first.
+fn wait_for_importers(
+    ctx: &NodeContext,
+    session: &zenoh::Session,
+    graph: &str,
+    importers: &BTreeMap<String, Vec<String>>,
+) -> bool {
+    let started = Instant::now();
+    let mut last_log = Instant::now();
+    for (port, hosts) in importers {
+        for host in hosts {
+            let key = keys::import_key(graph, port, host);
+            loop {
+                if !ctx.running() {
+                    return false;
+                }
+                let found = session
+                    .liveliness()
+                    .get(&key)
+                    .timeout(Duration::from_millis(500))
+                    .wait()
+                    .map(|r| r.recv().is_ok_and(|reply| reply.result().is_ok()))
+                    .unwrap_or(false);
+                if found {
+                    break;
+                }
+                if last_log.elapsed() > Duration::from_secs(5) {
+                    tracing::info!(
+                        "waiting for host {host:?} to subscribe to {port} ({:.0} s)",
+                        started.elapsed().as_secs_f64()
+                    );
+                    last_log = Instant::now();
+                }
+                ctx.sleep(Duration::from_millis(20));
+            }
+        }
+    }
+    true
+}
+
+type StatusThread = (Arc<AtomicBool>, std::thread::JoinHandle<()>);
+
+/// Health of this host's nodes: kept fresh on a thread of its own (iceoryx2 ports stay on
+/// the thread that made them), answered on `@status`, mirrored as liveliness tokens.
+fn spawn_status(ctx: &NodeContext, session: &zenoh::Session) -> Result<StatusThread> {
+    let graph = ctx.graph().clone();
+    let reader = format!("{}@status", ctx.id());
+    let status: Arc<Mutex<Vec<u8>>> = Arc::default();
+    let key = keys::status_key(graph.name());
+    let s = status.clone();
+    let queryable = session
+        .declare_queryable(&key)
+        .callback(move |query| {
+            let doc = s.lock().expect("not poisoned").clone();
+            let _ = query
+                .reply(query.key_expr().clone(), doc)
+                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                .wait();
+        })
+        .wait()
+        .map_err(|e| Error::Usage(format!("cannot declare queryable {key}: {e}")))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let session = session.clone();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let stop2 = stop.clone();
+    let t = std::thread::spawn(move || {
+        let _queryable = queryable;
+        let mut board = match StatusBoard::new(&graph, &reader) {
+            Ok(b) => {
+                let _ = ready_tx.send(Ok(()));
+                b
+            }
+            Err(e) => {
+                let _ = ready_tx.send(Err(e));
+                return;
+            }
+        };
+        let mut tokens: HashMap<String, zenoh::liveliness::LivelinessToken> = HashMap::new();
+        while !stop2.load(Ordering::Relaxed) {
+            let report = board.poll(Duration::from_secs(1));
+            for (id, h) in &report.nodes {
+                if h.alive && !tokens.contains_key(id) {
+                    match session
+                        .liveliness()
+                        .declare_token(keys::alive_key(graph.name(), id))
+                        .wait()
+                    {
+                        Ok(t) => {
+                            tokens.insert(id.clone(), t);
+                        }
+                        Err(e) => tracing::warn!("cannot declare liveliness of {id}: {e}"),
+                    }
+                } else if !h.alive {
+                    tokens.remove(id);
+                }
+            }
+            *status.lock().expect("not poisoned") =
+                serde_json::to_vec(&report).expect("status serialises");
+            std::thread::sleep(Duration::from_millis(250));
+        }
+    });
+    ready_rx
+        .recv()
+        .map_err(|_| Error::Usage("the status thread did not start".into()))??;
+    Ok((stop, t))
+}

@@ -1,0 +1,410 @@
+//! The Zenoh bridge with real Zenoh peers on loopback: `gradeflow monitor` against a
+//! running graph, a graph split across two supervisors, and a secured link that refuses
+//! peers without credentials and drops what a read-only peer tries to publish.
+
+use gradeflow_core::tensor::{DType, TensorHeader};
+use gradeflow_tests::*;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+use zenoh::Wait;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn start_host(s: &Scratch, graph: &std::path::Path, host: &str, args: &[&str]) -> Child {
+    let log = std::fs::File::create(s.path(&format!("{host}.log"))).unwrap();
+    Command::new(bin("gradeflow"))
+        .arg("run")
+        .arg(graph)
+        .args(["--host", host, "--status-every", "0", "--summary"])
+        .arg(s.path(&format!("{host}.json")))
+        .args(args)
+        .current_dir(s.dir.path())
+        .stdin(Stdio::null())
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .unwrap()
+}
+
+fn host_log(s: &Scratch, host: &str) -> String {
+    std::fs::read_to_string(s.path(&format!("{host}.log"))).unwrap_or_default()
+}
+
+fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
+    &summary["nodes"][id]
+}
+
+#[test]
+fn a_graph_split_across_two_supervisors_moves_every_frame_both_ways() {
+    let _serial = serial();
+    let s = Scratch::new("split");
+    let (pa, pb) = (free_port(), free_port());
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+default_host = "robot"
+
+[hosts.robot]
+endpoint = "tcp/127.0.0.1:{pa}"
+[hosts.gpu]
+endpoint = "tcp/127.0.0.1:{pb}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = {{ rate_hz = 400.0, dtype = "u8", shape = [64, 1024] }}
+[node.outputs.tensor]
+dtype = "u8"
+shape = [64, 1024]
+
+[[node]]
+id = "heavy"
+host = "gpu"
+exec = "gradeflow-passthrough"
+inputs = {{ in = "src/tensor" }}
+[node.outputs.out]
+dtype = "u8"
+shape = [64, 1024]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+params = {{ verify = true, report = "{{dir}}/sink.json" }}
+inputs = {{ back = "heavy/out" }}
+"#
+    ));
+    let mut gpu = start_host(&s, &graph, "gpu", &[]);
+    let mut robot = start_host(&s, &graph, "robot", &["--frames", "1000"]);
+    let st = wait_for(&mut robot, Duration::from_secs(90));
+    let sg = wait_for(&mut gpu, Duration::from_secs(30));
+    let (la, lb) = (host_log(&s, "robot"), host_log(&s, "gpu"));
+    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    let report = s.json("sink.json");
+    let back = &report["inputs"]["back"];
+    assert_eq!(back["frames"], 1000, "{report}\n{la}\n{lb}");
+    assert_eq!(back["gaps"], 0);
+    assert_eq!(back["corrupt"], 0, "payloads survive both hops");
+    for (host, ids) in [
+        ("robot", &["src", "sink", "@export", "@import"][..]),
+        ("gpu", &["heavy", "@export", "@import"][..]),
+    ] {
+        let summary = s.json(&format!("{host}.json"));
+        for id in ids {
+            assert_eq!(node(&summary, id)["dropped"], 0, "{host}/{id}: {summary}");
+        }
+        assert!(
+            node(&summary, "src").is_null() || host == "robot",
+            "src runs on robot only"
+        );
+    }
+    let gpu_summary = s.json("gpu.json");
+    assert_eq!(node(&gpu_summary, "heavy")["frames"], 1000, "{gpu_summary}");
+    assert_eq!(
+        node(&gpu_summary, "@import")["frames"],
+        1000,
+        "{gpu_summary}"
+    );
+}
+
+#[test]
+fn losing_the_remote_host_never_stops_the_local_graph() {
+    let _serial = serial();
+    let s = Scratch::new("remote-loss");
+    let pa = free_port();
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+default_host = "robot"
+
+[hosts.robot]
+endpoint = "tcp/127.0.0.1:{pa}"
+[hosts.viewer]
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = {{ rate_hz = 100.0, dtype = "f32", shape = [16] }}
+[node.outputs.tensor]
+dtype = "f32"
+shape = [16]
+
+[[node]]
+id = "local"
+exec = "gradeflow-sink"
+params = {{ report = "{{dir}}/local.json" }}
+inputs = {{ x = "src/tensor" }}
+
+[[node]]
+id = "remote"
+host = "viewer"
+exec = "gradeflow-sink"
+inputs = {{ x = "src/tensor" }}
+"#
+    ));
+    let mut viewer = start_host(&s, &graph, "viewer", &[]);
+    let mut robot = start_host(&s, &graph, "robot", &["--frames", "600"]);
+    // Let frames flow to the viewer, then take it away hard.
+    eventually(Duration::from_secs(30), "frames on the viewer host", || {
+        node_pid(viewer.id(), "remote").and_then(|pid| {
+            let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+            status.contains("State").then_some(())
+        })
+    });
+    std::thread::sleep(Duration::from_secs(2));
+    for id in ["remote", "@import"] {
+        if let Some(pid) = node_pid(viewer.id(), id) {
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+        }
+    }
+    let _ = viewer.kill();
+    let _ = viewer.wait();
+    let st = wait_for(&mut robot, Duration::from_secs(60));
+    let log = host_log(&s, "robot");
+    assert!(st.success(), "{log}");
+    let local = s.json("local.json");
+    assert_eq!(local["inputs"]["x"]["frames"], 600, "{local}\n{log}");
+    assert_eq!(local["inputs"]["x"]["gaps"], 0);
+    let summary = s.json("robot.json");
+    let export = node(&summary, "@export");
+    assert!(
+        export["dropped_remote"].as_u64().unwrap() > 0,
+        "frames the viewer no longer took are counted: {summary}"
+    );
+}
+
+fn wire_message(frame_id: u64, values: usize) -> Vec<u8> {
+    let mut h = TensorHeader::new(DType::F32, &[values as u64]).unwrap();
+    h.frame_id = frame_id;
+    h.seq = frame_id;
+    h.acq_time_ns = gradeflow_core::tensor::now_ns();
+    let mut out = vec![];
+    gradeflow_core::wire::encode(&h, &vec![0u8; values * 4], &mut out);
+    out
+}
+
+/// A test session: `user` logs in with these credentials, `None` presents none. Clients,
+/// because a peer connected to a peer is not routed further, while a client is: a client
+/// is the way in for anyone who reaches an endpoint. `Err` when it cannot connect.
+fn client(connect: &str, user: Option<(&str, &str)>) -> Result<zenoh::Session, String> {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", r#""client""#).unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    c.insert_json5("connect/endpoints", &format!(r#"["{connect}"]"#))
+        .unwrap();
+    c.insert_json5("connect/timeout_ms", "3000").unwrap();
+    c.insert_json5("connect/exit_on_failure", "true").unwrap();
+    if let Some((u, p)) = user {
+        c.insert_json5("transport/auth/usrpwd/user", &format!("{u:?}"))
+            .unwrap();
+        c.insert_json5("transport/auth/usrpwd/password", &format!("{p:?}"))
+            .unwrap();
+    }
+    zenoh::open(c).wait().map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_secured_link_refuses_strangers_and_read_only_peers_cannot_inject_frames() {
+    let _serial = serial();
+    let s = Scratch::new("acl");
+    let pa = free_port();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let template = std::fs::read_to_string(root.join("zenoh/secure-tcp.json5")).unwrap();
+    let users = s.path("users.txt");
+    std::fs::copy(root.join("zenoh/users.txt.example"), &users).unwrap();
+    let text = template
+        .replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{pa}"))
+        .replace("zenoh/users.txt", users.to_str().unwrap());
+    std::fs::write(s.path("secure.json5"), text).unwrap();
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+default_host = "robot"
+
+[hosts.robot]
+endpoint = "tcp/127.0.0.1:{pa}"
+zenoh_config = "secure.json5"
+[hosts.gpu]
+zenoh_config = "secure.json5"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = {{ rate_hz = 20.0, dtype = "f32", shape = [16] }}
+[node.outputs.tensor]
+dtype = "f32"
+shape = [16]
+
+[[node]]
+id = "sink"
+host = "gpu"
+exec = "gradeflow-sink"
+params = {{ verify = true, report = "{{dir}}/sink.json" }}
+inputs = {{ x = "src/tensor" }}
+"#
+    ));
+    let mut gpu = start_host(&s, &graph, "gpu", &[]);
+    let mut robot = start_host(&s, &graph, "robot", &["--frames", "160"]);
+    let key = format!("gradeflow/{}/src/tensor", s.name);
+    let endpoint = format!("tcp/127.0.0.1:{pa}");
+    eventually(
+        Duration::from_secs(20),
+        "the robot's link to listen",
+        || std::net::TcpStream::connect(("127.0.0.1", pa)).ok(),
+    );
+    // Refused at connection: no credentials, or a wrong password.
+    for user in [None, Some(("monitor", "guessed"))] {
+        assert!(client(&endpoint, user).is_err(), "{user:?} must be refused");
+    }
+    // A viewer logs in and may read, but its puts on the very key the link carries are
+    // dropped by the access control; the graph's own user is routed the same way, which
+    // shows the path the viewer's frames would take is open.
+    let viewer = client(&endpoint, Some(("monitor", "change-me-monitor"))).unwrap();
+    let trusted = client(&endpoint, Some(("graph", "change-me-graph"))).unwrap();
+    let sub = viewer.declare_subscriber(&key).wait().unwrap();
+    assert!(
+        sub.recv_timeout(Duration::from_secs(10)).unwrap().is_some(),
+        "a viewer receives data"
+    );
+    for f in 0..20 {
+        viewer
+            .put(&key, wire_message(1_000_000 + f, 16))
+            .wait()
+            .unwrap();
+        trusted
+            .put(&key, wire_message(2_000_000 + f, 16))
+            .wait()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let st = wait_for(&mut robot, Duration::from_secs(60));
+    let sg = wait_for(&mut gpu, Duration::from_secs(30));
+    let (la, lb) = (host_log(&s, "robot"), host_log(&s, "gpu"));
+    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    let report = s.json("sink.json");
+    let x = &report["inputs"]["x"];
+    // 160 real frames and the 20 from user "graph" (their zero payload fails the pattern
+    // check); any of the viewer's would add 20 more frames and 20 more corrupt ones.
+    assert_eq!(x["frames"], 180, "{report}\n{lb}");
+    assert_eq!(x["corrupt"], 20, "{report}");
+    assert!(x["last_frame"].as_u64().unwrap() >= 2_000_000, "{report}");
+}
+
+#[test]
+fn the_monitor_sees_status_metrics_and_previews_and_leaving_never_disturbs_the_graph() {
+    let _serial = serial();
+    let s = Scratch::new("monitor");
+    let port = free_port();
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+
+[[node]]
+id = "camera"
+exec = "gradeflow-camera"
+params = {{ mode = "sim", building = 1000, rate_hz = 10.0 }}
+[node.outputs.rgb]
+dtype = "u8"
+shape = [128, 256, 3]
+[node.outputs.depth]
+dtype = "f32"
+shape = [128, 256]
+[node.outputs.intrinsics]
+dtype = "f32"
+shape = [4]
+[node.outputs.smoke]
+dtype = "f32"
+shape = [3]
+
+[[node]]
+id = "metrics"
+exec = "gradeflow-metrics"
+[node.inputs]
+depth = "camera/depth"
+intrinsics = "camera/intrinsics"
+smoke = "camera/smoke"
+oracle = "camera/depth"
+[node.outputs.metrics]
+dtype = "u8"
+shape = ["N"]
+max_bytes = 65536
+
+[[node]]
+id = "bridge"
+exec = "gradeflow-bridge"
+params = {{ listen = ["tcp/127.0.0.1:{port}"], max_hz = {{ preview = 5.0 }} }}
+[node.inputs]
+depth = {{ from = "camera/depth", queue = 1, overflow = "latest" }}
+metrics = {{ from = "metrics/metrics", queue = 1, overflow = "latest" }}
+"#
+    ));
+    let mut run = start_run(&s, &graph, &["--frames", "120"]);
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let monitor = |args: &[&str]| {
+        let log = std::fs::File::create(s.path("monitor.log")).unwrap();
+        Command::new(bin("gradeflow"))
+            .arg("monitor")
+            .arg(&s.name)
+            .args(["--connect", &endpoint])
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .unwrap()
+    };
+    // A first monitor is killed mid-stream; the graph must not notice.
+    let mut first = monitor(&["--save", s.path("first").to_str().unwrap()]);
+    std::thread::sleep(Duration::from_secs(3));
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let previews = s.path("previews");
+    let mut second = monitor(&[
+        "--save",
+        previews.to_str().unwrap(),
+        "--duration",
+        "4s",
+        "--json",
+        s.path("monitor.json").to_str().unwrap(),
+    ]);
+    let st = wait_for(&mut second, Duration::from_secs(30));
+    let mlog = std::fs::read_to_string(s.path("monitor.log")).unwrap_or_default();
+    assert!(st.success(), "{mlog}");
+    let seen = s.json("monitor.json");
+    let status = &seen["status"][""]["nodes"];
+    for id in ["camera", "metrics", "bridge"] {
+        assert_eq!(status[id]["alive"], true, "{id}: {seen}");
+    }
+    assert!(status["camera"]["hz"].as_f64().unwrap() > 5.0, "{seen}");
+    let doc = &seen["metrics"]["metrics/metrics"];
+    let mae = doc["running"]["oracle"]["all"]["metrics"]["MAE"]["median"].as_f64();
+    assert_eq!(mae, Some(0.0), "the oracle scores perfectly: {seen}");
+    assert!(seen["previews_saved"].as_u64().unwrap() >= 5, "{seen}");
+    let png = std::fs::read(previews.join("camera_depth.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert!(
+        mlog.contains("camera"),
+        "the terminal view lists the nodes: {mlog}"
+    );
+
+    let st = wait_for(&mut run, Duration::from_secs(60));
+    let log = log(&s);
+    assert!(st.success(), "{log}");
+    let summary = s.json("summary.json");
+    for id in ["camera", "metrics"] {
+        assert_eq!(node(&summary, id)["frames"], 120, "{id}: {summary}");
+        assert_eq!(node(&summary, id)["dropped"], 0, "{id}: {summary}");
+    }
+}
