@@ -1,11 +1,13 @@
-//! Logging for nodes and tools: `tracing` to stderr, filtered by `RUST_LOG` (default `info`).
+//! Logging for nodes and tools: `tracing` to stderr, filtered by `RUST_LOG` (default `info`,
+//! with Zenoh's own per-session chatter at `warn`).
 //! Under the supervisor, which prefixes each line with the node id and a time, nodes print
 //! neither.
 
 use tracing_subscriber::EnvFilter;
 
 pub fn init() {
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter =
+        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn"));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

@@ -350,7 +350,7 @@ depth = {{ from = "camera/depth", queue = 1, overflow = "latest" }}
 metrics = {{ from = "metrics/metrics", queue = 1, overflow = "latest" }}
 "#
     ));
-    let mut run = start_run(&s, &graph, &["--frames", "120"]);
+    let mut run = start_run(&s, &graph, &["--frames", "200"]);
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let monitor = |args: &[&str]| {
         let log = std::fs::File::create(s.path("monitor.log")).unwrap();
@@ -404,7 +404,7 @@ metrics = {{ from = "metrics/metrics", queue = 1, overflow = "latest" }}
     assert!(st.success(), "{log}");
     let summary = s.json("summary.json");
     for id in ["camera", "metrics"] {
-        assert_eq!(node(&summary, id)["frames"], 120, "{id}: {summary}");
+        assert_eq!(node(&summary, id)["frames"], 200, "{id}: {summary}");
         assert_eq!(node(&summary, id)["dropped"], 0, "{id}: {summary}");
     }
 }

@@ -254,7 +254,11 @@ fn raw_zenoh(frames: u64, bytes: usize) -> Result<Hop> {
 pub fn run(args: BridgeArgs) -> Result<ExitCode> {
     let dir = crate::bench::tempdir()?;
     let machine = crate::bench::machine();
-    println!("gradeflow bench bridge — {machine}\n");
+    let load = || std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "gradeflow bench bridge — {machine}; load average at start {}",
+        load().trim()
+    );
 
     println!(
         "1. local edge synth -> sink, f32 128x256 at 50 Hz, {} frames per run",
@@ -299,10 +303,15 @@ pub fn run(args: BridgeArgs) -> Result<ExitCode> {
     ] {
         let (a, sa) = stats(false, f);
         let (b, sb) = stats(true, f);
+        // The noise is the baseline's own run-to-run range.
+        let verdict = if (b - a).abs() <= sa {
+            "within the noise"
+        } else {
+            "ABOVE the noise"
+        };
         println!(
-            "   {what}: without {a:.3} ms (range {sa:.3}), with {b:.3} ms (range {sb:.3}); change {:+.3} ms, noise {:.3} ms",
-            b - a,
-            sa.max(sb)
+            "   {what}: without {a:.3} ms (run-to-run range {sa:.3}), with {b:.3} ms (range {sb:.3}); change {:+.3} ms: {verdict}",
+            b - a
         );
     }
 
@@ -373,6 +382,7 @@ pub fn run(args: BridgeArgs) -> Result<ExitCode> {
             h.path, h.frames, h.p50_ms, h.p99_ms
         );
     }
+    println!("\nload average at the end {}", load().trim());
     let report = Report {
         machine,
         edge_latency: runs,
