@@ -408,3 +408,124 @@ metrics = {{ from = "metrics/metrics", queue = 1, overflow = "latest" }}
         assert_eq!(node(&summary, id)["dropped"], 0, "{id}: {summary}");
     }
 }
+
+/// A CA and one certificate for `localhost` signed by it (server and client use), as PEM.
+fn tls_files(s: &Scratch) {
+    use rcgen::{
+        BasicConstraints, CertificateParams, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
+        KeyUsagePurpose,
+    };
+    let mut ca = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca.key_usages = vec![
+        KeyUsagePurpose::KeyCertSign,
+        KeyUsagePurpose::DigitalSignature,
+    ];
+    let ca_key = KeyPair::generate().unwrap();
+    let ca_cert = ca.self_signed(&ca_key).unwrap();
+    let issuer = Issuer::new(ca, ca_key);
+    let mut leaf = CertificateParams::new(vec!["localhost".to_string()]).unwrap();
+    leaf.extended_key_usages = vec![
+        ExtendedKeyUsagePurpose::ServerAuth,
+        ExtendedKeyUsagePurpose::ClientAuth,
+    ];
+    let leaf_key = KeyPair::generate().unwrap();
+    let leaf_cert = leaf.signed_by(&leaf_key, &issuer).unwrap();
+    std::fs::write(s.path("ca.pem"), ca_cert.pem()).unwrap();
+    std::fs::write(s.path("node.pem"), leaf_cert.pem()).unwrap();
+    std::fs::write(s.path("node.key"), leaf_key.serialize_pem()).unwrap();
+}
+
+#[test]
+fn the_tls_template_carries_a_split_graph_and_refuses_peers_without_a_certificate() {
+    let _serial = serial();
+    let s = Scratch::new("tls");
+    tls_files(&s);
+    let pa = free_port();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap();
+    let users = s.path("users.txt");
+    std::fs::copy(root.join("zenoh/users.txt.example"), &users).unwrap();
+    let dir = s.dir.path().display().to_string();
+    let text = std::fs::read_to_string(root.join("zenoh/secure-tls.json5"))
+        .unwrap()
+        .replace("tls/localhost:7447", &format!("tls/localhost:{pa}"))
+        .replace("zenoh/users.txt", users.to_str().unwrap())
+        .replace("zenoh/tls/ca.pem", &format!("{dir}/ca.pem"))
+        .replace("zenoh/tls/server.pem", &format!("{dir}/node.pem"))
+        .replace("zenoh/tls/client.pem", &format!("{dir}/node.pem"))
+        .replace("zenoh/tls/server.key", &format!("{dir}/node.key"))
+        .replace("zenoh/tls/client.key", &format!("{dir}/node.key"));
+    std::fs::write(s.path("tls.json5"), text).unwrap();
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+default_host = "robot"
+
+[hosts.robot]
+endpoint = "tls/localhost:{pa}"
+zenoh_config = "tls.json5"
+[hosts.gpu]
+zenoh_config = "tls.json5"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = {{ rate_hz = 50.0, dtype = "u8", shape = [4096] }}
+[node.outputs.tensor]
+dtype = "u8"
+shape = [4096]
+
+[[node]]
+id = "sink"
+host = "gpu"
+exec = "gradeflow-sink"
+params = {{ verify = true, report = "{{dir}}/sink.json" }}
+inputs = {{ x = "src/tensor" }}
+"#
+    ));
+    let mut gpu = start_host(&s, &graph, "gpu", &[]);
+    let mut robot = start_host(&s, &graph, "robot", &["--frames", "200"]);
+    eventually(
+        Duration::from_secs(20),
+        "the robot's link to listen",
+        || std::net::TcpStream::connect(("127.0.0.1", pa)).ok(),
+    );
+    // Plain TCP to a TLS endpoint, and TLS with the CA but no client certificate (mTLS on).
+    assert!(
+        client(
+            &format!("tcp/127.0.0.1:{pa}"),
+            Some(("graph", "change-me-graph"))
+        )
+        .is_err()
+    );
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", r#""client""#).unwrap();
+    c.insert_json5("connect/endpoints", &format!(r#"["tls/localhost:{pa}"]"#))
+        .unwrap();
+    c.insert_json5("connect/timeout_ms", "3000").unwrap();
+    c.insert_json5("connect/exit_on_failure", "true").unwrap();
+    c.insert_json5(
+        "transport/link/tls/root_ca_certificate",
+        &format!("{:?}", format!("{dir}/ca.pem")),
+    )
+    .unwrap();
+    c.insert_json5("transport/auth/usrpwd/user", r#""graph""#)
+        .unwrap();
+    c.insert_json5("transport/auth/usrpwd/password", r#""change-me-graph""#)
+        .unwrap();
+    assert!(
+        zenoh::open(c).wait().is_err(),
+        "mTLS refuses a peer without a certificate"
+    );
+
+    let st = wait_for(&mut robot, Duration::from_secs(60));
+    let sg = wait_for(&mut gpu, Duration::from_secs(30));
+    let (la, lb) = (host_log(&s, "robot"), host_log(&s, "gpu"));
+    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    let report = s.json("sink.json");
+    assert_eq!(report["inputs"]["x"]["frames"], 200, "{report}\n{la}\n{lb}");
+    assert_eq!(report["inputs"]["x"]["corrupt"], 0);
+}
