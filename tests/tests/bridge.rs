@@ -370,10 +370,10 @@ metrics = {{ from = "metrics/metrics", queue = 1, overflow = "latest" }}
     std::thread::sleep(Duration::from_secs(3));
     first.kill().unwrap();
     first.wait().unwrap();
-    let previews = s.path("previews");
+    let preview_dir = s.path("previews");
     let mut second = monitor(&[
         "--save",
-        previews.to_str().unwrap(),
+        preview_dir.to_str().unwrap(),
         "--duration",
         "4s",
         "--json",
@@ -391,8 +391,13 @@ metrics = {{ from = "metrics/metrics", queue = 1, overflow = "latest" }}
     let doc = &seen["metrics"]["metrics/metrics"];
     let mae = doc["running"]["oracle"]["all"]["metrics"]["MAE"]["median"].as_f64();
     assert_eq!(mae, Some(0.0), "the oracle scores perfectly: {seen}");
-    assert!(seen["previews_saved"].as_u64().unwrap() >= 5, "{seen}");
-    let png = std::fs::read(previews.join("camera_depth.png")).unwrap();
+    // One previewed port at 10 Hz, limited to 5 Hz, watched for about 4 s.
+    let previews = seen["previews_saved"].as_u64().unwrap();
+    assert!(
+        (5..=26).contains(&previews),
+        "rate-limited previews: {seen}"
+    );
+    let png = std::fs::read(preview_dir.join("camera_depth.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
     assert!(
         mlog.contains("camera"),

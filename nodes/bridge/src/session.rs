@@ -48,10 +48,10 @@ impl ZenohOptions {
         Ok(c)
     }
 
-    /// A session that accepts no connections: no listening endpoint, whatever the config
-    /// file says, and none of the file's access control, which needs the user names that
-    /// only the accepting side of a connection learns.
-    pub fn open_outbound_only(&self) -> Result<zenoh::Session, String> {
+    /// The config of a session that accepts no connections: no listening endpoint,
+    /// whatever the config file says, and none of the file's access control, which needs
+    /// the user names that only the accepting side of a connection learns.
+    pub fn outbound_only_config(&self) -> Result<zenoh::Config, String> {
         let mut config = self.config()?;
         for (k, v) in [
             ("listen/endpoints", "[]"),
@@ -63,7 +63,11 @@ impl ZenohOptions {
                 .insert_json5(k, v)
                 .map_err(|e| format!("cannot set {k}: {e}"))?;
         }
-        open(config, self)
+        Ok(config)
+    }
+
+    pub fn open_outbound_only(&self) -> Result<zenoh::Session, String> {
+        open(self.outbound_only_config()?, self)
     }
 
     pub fn open(&self) -> Result<zenoh::Session, String> {
@@ -80,5 +84,55 @@ fn open(config: zenoh::Config, o: &ZenohOptions) -> Result<zenoh::Session, Strin
                 o.listen, o.connect
             )
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn get(c: &zenoh::Config, key: &str) -> String {
+        c.get_json(key).unwrap()
+    }
+
+    #[test]
+    fn without_a_file_sessions_stay_on_loopback_and_never_multicast() {
+        let c = ZenohOptions::default().config().unwrap();
+        assert_eq!(get(&c, "mode"), r#""peer""#);
+        assert_eq!(get(&c, "listen/endpoints"), r#"["tcp/127.0.0.1:0"]"#);
+        assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+        let c = ZenohOptions {
+            listen: vec![DEFAULT_ENDPOINT.into()],
+            ..ZenohOptions::default()
+        }
+        .config()
+        .unwrap();
+        assert_eq!(get(&c, "listen/endpoints"), r#"["tcp/127.0.0.1:7447"]"#);
+    }
+
+    #[test]
+    fn the_writing_end_of_a_link_accepts_no_connections() {
+        let file =
+            std::env::temp_dir().join(format!("gradeflow-zenoh-{}.json5", std::process::id()));
+        std::fs::write(
+            &file,
+            r#"{ listen: { endpoints: ["tcp/0.0.0.0:7447"] }, access_control: { enabled: true, default_permission: "deny" } }"#,
+        )
+        .unwrap();
+        let o = ZenohOptions {
+            config: Some(file.clone()),
+            connect: vec!["tcp/127.0.0.1:7448".into()],
+            ..ZenohOptions::default()
+        };
+        assert_eq!(
+            get(&o.config().unwrap(), "listen/endpoints"),
+            r#"["tcp/0.0.0.0:7447"]"#
+        );
+        let c = o.outbound_only_config().unwrap();
+        std::fs::remove_file(&file).unwrap();
+        assert_eq!(get(&c, "listen/endpoints"), "[]");
+        assert_eq!(get(&c, "access_control/enabled"), "false");
+        assert_eq!(get(&c, "scouting/gossip/enabled"), "false");
+        assert_eq!(get(&c, "connect/endpoints"), r#"["tcp/127.0.0.1:7448"]"#);
     }
 }
