@@ -1,5 +1,6 @@
-//! The graph as Graphviz DOT: one box per node, one edge per connection labelled with the
-//! tensor type and the queue policy.
+//! The graph as Graphviz DOT: one box per node (grouped in a cluster per host when the graph
+//! spans hosts), one edge per connection labelled with the tensor type and the queue policy;
+//! edges between hosts, which travel over Zenoh, are bold.
 
 use super::spec::shape_to_string;
 use super::{Graph, Overflow, split_port};
@@ -14,14 +15,30 @@ pub fn to_dot(graph: &Graph) -> String {
         "  node [shape=box, style=rounded, fontname=\"Helvetica\"];"
     );
     let _ = writeln!(s, "  edge [fontname=\"Helvetica\", fontsize=10];");
-    for n in graph.nodes() {
+    let node_line = |n: &super::NodeSpec| {
         let id = n.id.get_ref();
-        let _ = writeln!(
-            s,
-            "  {:?} [label={:?}];",
+        format!(
+            "{:?} [label={:?}];",
             id,
             format!("{id}\n{}", n.exec.get_ref())
-        );
+        )
+    };
+    if graph.is_multi_host() {
+        for host in graph.spec.hosts.keys() {
+            let _ = writeln!(s, "  subgraph {:?} {{", format!("cluster_{host}"));
+            let _ = writeln!(s, "    label={:?}; style=dashed;", format!("host {host}"));
+            for n in graph
+                .nodes()
+                .filter(|n| graph.host_of(n) == Some(host.as_str()))
+            {
+                let _ = writeln!(s, "    {}", node_line(n));
+            }
+            let _ = writeln!(s, "  }}");
+        }
+    } else {
+        for n in graph.nodes() {
+            let _ = writeln!(s, "  {}", node_line(n));
+        }
     }
     for n in graph.nodes() {
         for (iname, input) in &n.inputs {
@@ -37,10 +54,13 @@ pub fn to_dot(graph: &Graph) -> String {
                 Overflow::Block => "lossless",
                 Overflow::Latest => "latest",
             };
-            let style = if spec.overflow == Overflow::Latest {
-                ", style=dashed"
-            } else {
-                ""
+            let remote = graph
+                .node(src)
+                .is_some_and(|p| graph.host_of(p) != graph.host_of(n));
+            let style = match (spec.overflow, remote) {
+                (_, true) => ", style=bold",
+                (Overflow::Latest, false) => ", style=dashed",
+                (Overflow::Block, false) => "",
             };
             let _ = writeln!(
                 s,

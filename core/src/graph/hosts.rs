@@ -351,6 +351,15 @@ inputs = { a = "heavy/out", b = "src/tick" }
         assert!(gpu.node("src").unwrap().inputs.is_empty());
         assert_eq!(gpu.consumers("src", "tick").len(), 1);
         assert!(g.clone().view_for(Some("moon")).is_err());
+
+        let dot = crate::graph::dot::to_dot(&g);
+        assert!(dot.contains("subgraph \"cluster_gpu\""), "{dot}");
+        assert!(
+            dot.contains(
+                "\"src\" -> \"heavy\" [label=\"tick → in\\nu64[1]\\nlossless q=7\", style=bold]"
+            ),
+            "{dot}"
+        );
     }
 
     #[test]
