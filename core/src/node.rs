@@ -616,7 +616,13 @@ impl NodeContext {
                 listener,
                 ack,
                 ..
-            } = ConsumerPort::open(&self.iox, config.clone(), table.queue, index)?;
+            } = ConsumerPort::open(
+                &self.iox,
+                config.clone(),
+                table.queue,
+                index,
+                table.overflow == Overflow::Block,
+            )?;
             listeners.push(listener);
             ports.push(InputPort {
                 name: name.clone(),
@@ -831,6 +837,7 @@ impl Output {
         }
         let mut header = TensorHeader::new(o.spec.dtype, &[0]).expect("rank 1");
         header.flags = flags::END_OF_STREAM;
+        o.port.deliver_to_all();
         self.send(header, 0, |_| {})?;
         self.wait_for_acks();
         Ok(())
@@ -882,6 +889,7 @@ impl Output {
         fill: impl FnOnce(&mut [u8]),
     ) -> Result<()> {
         let o = &*self.inner;
+        o.port.refresh_subscribers();
         let publisher = &o.port.publisher;
         let sample = publisher.loan_slice_uninit(bytes.max(1)).map_err(|e| {
             Error::transport(format!("output {:?}: cannot loan {bytes} bytes", o.name), e)

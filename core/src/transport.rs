@@ -11,6 +11,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use std::collections::HashSet;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 pub type Ipc = ipc::Service;
 pub type TensorPublisher = Publisher<Ipc, [u8], TensorHeader>;
@@ -68,7 +71,8 @@ pub struct EdgeConfig {
 
 impl EdgeConfig {
     /// iceoryx2 applies overflow per service, so one lossless consumer makes the whole
-    /// output lossless; latest-only consumers of such an output drain eagerly instead.
+    /// output lossless; the producer then skips (never waits for) a latest-only consumer
+    /// whose queue is full, and that consumer counts the gap.
     pub fn for_output(graph: &Graph, node: &str, output: &str) -> Result<EdgeConfig> {
         let spec = graph
             .output(node, output)
@@ -166,6 +170,11 @@ pub fn connected_event(consumer_index: usize) -> EventId {
     EventId::new(1 + MAX_CONSUMERS + consumer_index)
 }
 
+/// Subscriber names that say whether the producer may wait for a full queue: iceoryx2
+/// applies back-pressure per service, so the producer asks each full subscriber's name.
+const LOSSLESS_SUBSCRIBER: &str = "lossless";
+const LATEST_SUBSCRIBER: &str = "latest";
+
 /// Producer side of an output.
 pub struct ProducerPort {
     pub config: EdgeConfig,
@@ -175,11 +184,16 @@ pub struct ProducerPort {
     pub notifier: Notifier<Ipc>,
     /// Receives the consumers' end-of-stream acknowledgements.
     pub acks: Listener<Ipc>,
+    /// Subscribers the producer never waits for (latest-only consumers, taps).
+    latest_subscribers: Arc<Mutex<HashSet<u128>>>,
+    /// Set for end-of-stream, which every consumer must receive.
+    wait_for_all: Arc<AtomicBool>,
 }
 
 impl ProducerPort {
     /// `on_backpressure` is called while a lossless consumer's queue is full; returning
-    /// `false` gives up delivering that sample to it.
+    /// `false` gives up delivering that sample to it. A latest-only consumer or tap with a
+    /// full queue is never waited for: it misses the sample and counts the gap.
     pub fn open(
         node: &iceoryx2::node::Node<Ipc>,
         config: EdgeConfig,
@@ -193,14 +207,21 @@ impl ProducerPort {
         } else {
             AllocationStrategy::Static
         };
+        let latest_subscribers: Arc<Mutex<HashSet<u128>>> = Arc::default();
+        let wait_for_all = Arc::new(AtomicBool::new(false));
+        let (latest, all) = (latest_subscribers.clone(), wait_for_all.clone());
         let publisher = service
             .publisher_builder()
             .initial_max_slice_len(config.max_bytes)
             .allocation_strategy(strategy)
             .max_loaned_samples(2)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(move |_info: &iceoryx2::port::BackpressureInfo| {
-                if on_backpressure() {
+            .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
+                let never_wait = !all.load(Ordering::Relaxed)
+                    && latest
+                        .lock()
+                        .is_ok_and(|l| l.contains(&info.receiver_port_id));
+                if !never_wait && on_backpressure() {
                     BackpressureAction::Retry
                 } else {
                     BackpressureAction::DiscardData
@@ -225,7 +246,29 @@ impl ProducerPort {
             publisher,
             notifier,
             acks,
+            latest_subscribers,
+            wait_for_all,
         })
+    }
+
+    /// From now on wait for every consumer, latest-only ones included (end-of-stream).
+    pub fn deliver_to_all(&self) {
+        self.wait_for_all.store(true, Ordering::Relaxed);
+    }
+
+    /// Learn which subscribers are latest-only (they may have come or gone since the last
+    /// send): a scan of the service's few subscriber slots in shared memory.
+    pub fn refresh_subscribers(&self) {
+        let mut latest = HashSet::new();
+        self.service.dynamic_config().list_subscribers(|s| {
+            if s.subscriber_name.as_str() != LOSSLESS_SUBSCRIBER {
+                latest.insert(s.subscriber_id.value());
+            }
+            CallbackProgression::Continue
+        });
+        if let Ok(mut l) = self.latest_subscribers.lock() {
+            *l = latest;
+        }
     }
 }
 
@@ -240,17 +283,26 @@ pub struct ConsumerPort {
 
 impl ConsumerPort {
     /// `consumer_index` is this input's place among the output's graph consumers (`None`
-    /// for taps such as monitors, which the producer does not wait for).
+    /// for taps such as monitors, which the producer does not wait for). Only a `lossless`
+    /// subscriber holds the producer back when its queue is full.
     pub fn open(
         node: &iceoryx2::node::Node<Ipc>,
         config: EdgeConfig,
         queue: usize,
         consumer_index: Option<usize>,
+        lossless: bool,
     ) -> Result<ConsumerPort> {
         let service = config.open_data(node)?;
         let event = config.open_event(node)?;
+        let name = if lossless && consumer_index.is_some() {
+            LOSSLESS_SUBSCRIBER
+        } else {
+            LATEST_SUBSCRIBER
+        };
+        let name = PortName::new(name).expect("valid port name");
         let subscriber = service
             .subscriber_builder()
+            .name(&name)
             .buffer_size(queue.clamp(1, config.buffer))
             .create()
             .map_err(|e| {

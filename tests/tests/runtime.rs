@@ -133,6 +133,57 @@ inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
 }
 
 #[test]
+fn a_slow_latest_only_consumer_never_holds_back_a_lossless_one_on_the_same_output() {
+    let _serial = serial();
+    let s = Scratch::new("mixed");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 200.0, dtype = "u8", shape = [4096] }
+[node.outputs.tensor]
+dtype = "u8"
+shape = [4096]
+
+[[node]]
+id = "fast"
+exec = "gradeflow-sink"
+params = { verify = true, report = "{dir}/fast.json" }
+inputs = { x = "src/tensor" }
+
+[[node]]
+id = "slow"
+exec = "gradeflow-sink"
+params = { delay_ms = 40.0 }
+inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--frames", "400"]);
+    let status = wait_for(&mut run, Duration::from_secs(30));
+    assert!(status.success(), "run failed: {}", log(&s));
+    let summary = s.json("summary.json");
+    // The output is lossless (for `fast`), yet the sleeping `slow` never stalls it.
+    let hz = node(&summary, "src")["hz"].as_f64().unwrap();
+    assert!(hz > 170.0, "source stalled: {hz} Hz\n{summary}");
+    let fast = s.json("fast.json");
+    assert_eq!(u(&fast["inputs"]["x"]["frames"]), 400, "{fast}");
+    assert_eq!(u(&fast["inputs"]["x"]["gaps"]), 0);
+    assert_eq!(u(&node(&summary, "fast")["dropped"]), 0);
+    let slow = node(&summary, "slow");
+    let (got, dropped) = (u(&slow["frames"]), u(&slow["dropped"]));
+    assert!(got < 200 && dropped > 0, "{summary}");
+    assert_eq!(
+        got + dropped,
+        400,
+        "every frame received or counted: {summary}"
+    );
+}
+
+#[test]
 fn killed_node_restarts_and_produces_within_two_seconds() {
     let _serial = serial();
     let s = Scratch::new("restart");
@@ -176,7 +227,7 @@ inputs = { x = { from = "pass/out", overflow = "latest" } }
     let tap_node = transport::create_iox_node(&format!("tap-{}", s.name)).expect("tap node");
     let tap = |n: &str, o: &str| {
         let cfg = EdgeConfig::for_output(&graph, n, o).unwrap();
-        ConsumerPort::open(&tap_node, cfg, 4, None).expect("tap")
+        ConsumerPort::open(&tap_node, cfg, 4, None, false).expect("tap")
     };
     let src_tap = tap("src", "tensor");
     let pass_tap = tap("pass", "out");

@@ -109,7 +109,8 @@ def main() -> int:
     if not args.no_build:
         subprocess.run(["cargo", "build", "--release", "-p", "gradeflow-fft", "--example",
                         "bench_fft"], cwd=ROOT, check=True)
-    exe = ROOT / "target" / "release" / "examples" / "bench_fft"
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    exe = target / "release" / "examples" / "bench_fft"
     # Pinned after the build (which wants every core); the Rust child inherits the mask.
     os.sched_setaffinity(0, {args.cpu})
 
