@@ -28,12 +28,15 @@ def latent_cache(s, ckpt, log=print):
     nets = build()
     rd = load(nets["radar_depth"], ckpt, "radar_depth").eval()
     enc = load(nets["vae_encoder"], ckpt, "vae_encoder").eval()
+    rp_path = os.path.join(ckpt, "radar_pred_train.npy")  # cache_radar.py, if present
+    rp = np.load(rp_path, mmap_mode="r") if os.path.exists(rp_path) else None
     z0, zc = [], []
     with torch.no_grad():
         for i in range(0, s.n, 16):
             idx = np.arange(i, min(i + 16, s.n))
             z0.append(enc(D.norm_depth(D.t_depth(s, idx))).numpy())
-            zc.append(enc(D.norm_depth(rd(D.t_radar(s, idx)))).numpy())
+            r = torch.from_numpy(np.asarray(rp[idx], np.float32))[:, None] if rp is not None else rd(D.t_radar(s, idx))
+            zc.append(enc(D.norm_depth(r)).numpy())
             if i % 400 == 0:
                 log(f"latent cache {i}/{s.n}")
     z0, zc = np.concatenate(z0), np.concatenate(zc)
@@ -63,6 +66,35 @@ def joint_loss(sched, unet, dec, z0, zc, gt, intr, guidance, rng):
     pred = D.denorm_depth(dec(x0))
     l_pix, parts = depth_loss(pred, gt, intr)
     return l_den + W_PIX * l_pix, dict(parts, den=float(l_den.detach()))
+
+
+W_PIX_X0 = 1.0  # x0-residual models: weight of the pixel-space terms vs the latent x0 MSE
+P_INFER_T = 0.75  # x0-residual models: share of samples at the sampler's own 8 trailing timesteps
+
+
+def sample_t(sched, b, rng, steps=8):
+    """Training timesteps: P_INFER_T of them from the DDIM schedule actually sampled (8 trailing
+    steps), the rest uniform over 0..T-1."""
+    ts = sched.set_timesteps(steps).copy()
+    t = rng.integers(0, sched.T, size=b)
+    pick = rng.random(b) < P_INFER_T
+    t[pick] = rng.choice(ts, size=int(pick.sum()))
+    return t
+
+
+def joint_loss_x0(sched, unet, dec, z0, zc, gt, intr, guidance, rng):
+    """x0-residual U-Net (models.UNet with alphas_cumprod): latent MSE(x0_hat, z0) + W_PIX_X0 *
+    (L1 + SSIM + grad + 0.5 * 3D) on D(x0_hat) against the gt depth, as the paper's decoded-x0
+    losses."""
+    b = z0.shape[0]
+    t = sample_t(sched, b, rng)
+    noise = torch.randn_like(z0)
+    zt = sched.add_noise(z0, noise, t)
+    x0 = unet.forward_x0(torch.cat([zt, zc], 1), torch.from_numpy(t.astype(np.float32)), *guidance)
+    l_lat = (x0 - z0).pow(2).mean()
+    pred = D.denorm_depth(dec(x0))
+    l_pix, parts = depth_loss(pred, gt, intr)
+    return l_lat + W_PIX_X0 * l_pix, dict(parts, lat=float(l_lat.detach()))
 
 
 @torch.no_grad()

@@ -184,10 +184,18 @@ class UNet(nn.Module):
     Guidance residuals: guidance_mid (C2 @4x8) added after the mid block, guidance_up2 (C1 @8x16)
     after the first decoder block, guidance_up1 (C0 @16x32) after the second decoder block."""
 
-    def __init__(self, ch=(32, 48, 64), tdim=64, cin=2 * LATENT_CH, cout=LATENT_CH):
+    def __init__(self, ch=(32, 48, 64), tdim=64, cin=2 * LATENT_CH, cout=LATENT_CH, alphas_cumprod=None):
         super().__init__()
         c0, c1, c2 = ch
         self.ch, self.tdim = ch, tdim
+        # x0-residual parameterisation (alphas_cumprod given): the network body predicts a
+        # correction f and x0_hat = z_c + f; the exported output is the v that gives this x0_hat
+        # under the scheduler, v = (sqrt(a_t) z_t - x0_hat) / sqrt(1 - a_t), a_t looked up in the
+        # scheduler's alphas_cumprod (Cast + Gather in ONNX). With f = 0 the DDIM sampler returns
+        # exactly z_c, so the refiner starts from (and is trained as a correction of) its condition.
+        self.x0_residual = alphas_cumprod is not None
+        if self.x0_residual:
+            self.register_buffer("acp", torch.as_tensor(alphas_cumprod, dtype=torch.float32), persistent=False)
         self.temb = nn.Sequential(nn.Linear(tdim, tdim), nn.SiLU(), nn.Linear(tdim, tdim))
         self.conv_in = conv(cin, c0)
         self.down1 = ResBlock(c0, c0, tdim)
@@ -204,7 +212,7 @@ class UNet(nn.Module):
         return [("guidance_mid", (1, c2, h // 4, w // 4)), ("guidance_up2", (1, c1, h // 2, w // 2)),
                 ("guidance_up1", (1, c0, h, w))]
 
-    def forward(self, sample, timestep, guidance_mid, guidance_up2, guidance_up1):
+    def body(self, sample, timestep, guidance_mid, guidance_up2, guidance_up1):
         temb = self.temb(timestep_embedding(timestep, self.tdim))
         h0 = self.down1(self.conv_in(sample), temb)
         h1 = self.down2(self.ds1(h0), temb)
@@ -214,6 +222,18 @@ class UNet(nn.Module):
         u = F.interpolate(u, scale_factor=2.0, mode="nearest")
         u = self.up1(torch.cat([u, h0], 1), temb) + guidance_up1
         return self.conv_out(F.silu(self.n_out(u)))
+
+    def forward_x0(self, sample, timestep, *guidance):
+        """x0_hat = z_c + f (x0-residual models only); used by the training losses."""
+        return sample[:, LATENT_CH:] + self.body(sample, timestep, *guidance)
+
+    def forward(self, sample, timestep, guidance_mid, guidance_up2, guidance_up1):
+        out = self.body(sample, timestep, guidance_mid, guidance_up2, guidance_up1)
+        if not self.x0_residual:
+            return out
+        zt, zc = sample[:, :LATENT_CH], sample[:, LATENT_CH:]
+        a = self.acp[timestep.long().clamp(0, self.acp.shape[0] - 1)].reshape(-1, 1, 1, 1)
+        return (torch.sqrt(a) * zt - (zc + out)) / torch.sqrt(1.0 - a)
 
 
 # ----------------------------------------------------------------------------- Stage 3

@@ -1,7 +1,9 @@
 """Stage 3: ControlNet-style RGB guidance (rgb_guidance). Everything else frozen; only the
 pixel-space encoder and its zero-initialised 1x1 output convs train. RGB per sample as in the
 paper (fog.sample_rgb): real-smoke frames as rendered; clear frames 60 % unmodified, 30 %
-synthetic Perlin fog, 10 % full occlusion. Loss as Stage 2. Checkpoint: <ckpt>/rgb_guidance.pt."""
+synthetic Perlin fog, 10 % full occlusion; with --p-black, that share of all samples gets a
+black (all-zero) image, so a blank camera learns to withdraw. Loss as Stage 2 (joint_loss_x0 for
+the x0-residual U-Net). Checkpoint: <ckpt>/rgb_guidance.pt."""
 import os
 import sys
 
@@ -23,7 +25,12 @@ def rgb_batch(s, idx, rng):
 
 
 def main():
-    a = C.parser(__doc__, minutes=15, bs=16, lr=1e-3).parse_args()
+    ap = C.parser(__doc__, minutes=15, bs=16, lr=1e-3)
+    ap.add_argument("--p-black", type=float, default=0.0)
+    ap.add_argument("--save-every", type=float, default=5.0, help="minutes between checkpoints")
+    a = ap.parse_args()
+    import time
+    t_save = time.time()
     rng = C.setup(a)
     logp = os.path.join(a.ckpt, "stage3.log.jsonl")
     s = D.Split(a.data)
@@ -43,8 +50,11 @@ def main():
         z0, zc = torch.from_numpy(z0_all[idx]), torch.from_numpy(zc_all[idx])
         gt, intr = D.t_depth(s, idx), torch.from_numpy(s.intr[idx])
         rgb = rgb_batch(s, idx, rng)
+        if a.p_black:
+            rgb[torch.from_numpy(rng.random(len(idx)) < a.p_black)] = 0.0
         lr = bud.tick()
-        loss, parts = DC.joint_loss(sched, unet, dec, z0, zc, gt, intr, list(guide(rgb)), rng)
+        loss_fn = DC.joint_loss_x0 if unet.x0_residual else DC.joint_loss
+        loss, parts = loss_fn(sched, unet, dec, z0, zc, gt, intr, list(guide(rgb)), rng)
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(guide.parameters(), 1.0)
@@ -52,6 +62,9 @@ def main():
         if bud.step % 25 == 0:
             C.log(logp, {"stage": 3, "step": bud.step, "lr": lr, "loss": float(loss), **parts,
                          "elapsed_s": round(bud.elapsed())})
+        if time.time() - t_save > a.save_every * 60:
+            t_save = time.time()
+            torch.save(guide.state_dict(), os.path.join(a.ckpt, "rgb_guidance.pt"))
     torch.save(guide.state_dict(), os.path.join(a.ckpt, "rgb_guidance.pt"))
     guide.eval()
     vi = va[:: max(1, len(va) // 64)][:64]
