@@ -688,6 +688,7 @@ impl NodeContext {
             ports,
             waiter,
             wake: spec.wake,
+            poll: None,
             shared: self.shared.clone(),
             sink: spec.outputs.is_empty(),
             first_run: self.epoch == 0,
@@ -1018,6 +1019,8 @@ pub struct Inputs {
     aligner: Aligner<Received>,
     waiter: Waiter,
     wake: WakeMode,
+    /// Look for data this often instead of being woken by producers ([`Inputs::polled`]).
+    poll: Option<Duration>,
     shared: Rc<Shared>,
     sink: bool,
     /// This process is the node's first incarnation (epoch 0).
@@ -1025,6 +1028,15 @@ pub struct Inputs {
 }
 
 impl Inputs {
+    /// Never be woken by a producer: look for new data every `period` instead. For
+    /// observers such as bridges and monitors: on a machine with few cores, one more process
+    /// waking for every frame delays the graph's own consumers; a polled one does not
+    /// compete at frame time, at the price of up to `period` of latency of its own.
+    pub fn polled(mut self, period: Duration) -> Inputs {
+        self.poll = Some(period);
+        self
+    }
+
     /// The next input set, or `None` when every input has ended or the node is stopping.
     pub fn recv(&mut self) -> Result<Option<InputSet>> {
         loop {
@@ -1147,6 +1159,12 @@ impl Inputs {
             .map(|d| d.saturating_duration_since(Instant::now()))
             .unwrap_or(STATS_INTERVAL)
             .min(STATS_INTERVAL);
+        if let Some(period) = self.poll {
+            std::thread::sleep(timeout.min(period));
+            // Drains the events producers sent meanwhile, and answers their hellos.
+            self.answer_hellos();
+            return Ok(());
+        }
         if self.wake == WakeMode::Spin {
             let until = Instant::now() + timeout;
             let mut last_poll = Instant::now();

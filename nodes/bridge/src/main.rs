@@ -70,6 +70,9 @@ fn main() -> ExitCode {
     run_node(contract, bridge)
 }
 
+/// How often a monitoring bridge looks for new frames.
+const MONITOR_POLL: Duration = Duration::from_millis(5);
+
 /// One key this bridge publishes.
 struct Channel {
     port: String,
@@ -251,7 +254,13 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
         Some(spawn_status(ctx, &session)?)
     };
 
-    let mut rx = ctx.inputs_unaligned()?;
+    // A monitoring bridge looks for frames every few milliseconds instead of waking with
+    // the graph's consumers; a link forwards each frame at once.
+    let mut rx = if link {
+        ctx.inputs_unaligned()?
+    } else {
+        ctx.inputs_unaligned()?.polled(MONITOR_POLL)
+    };
     if link {
         let importers: BTreeMap<String, Vec<String>> = ctx.param("importers")?;
         if !wait_for_importers(ctx, &session, &graph, &importers) {
