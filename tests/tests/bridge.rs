@@ -534,3 +534,38 @@ inputs = {{ x = "src/tensor" }}
     assert_eq!(report["inputs"]["x"]["frames"], 200, "{report}\n{la}\n{lb}");
     assert_eq!(report["inputs"]["x"]["corrupt"], 0);
 }
+
+#[test]
+fn a_bridge_refuses_a_rate_limit_for_a_key_it_does_not_publish() {
+    let _serial = serial();
+    let s = Scratch::new("bad-hz");
+    let port = free_port();
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = {{ rate_hz = 10.0, dtype = "f32", shape = [4, 4] }}
+[node.outputs.tensor]
+dtype = "f32"
+shape = [4, 4]
+
+[[node]]
+id = "bridge"
+exec = "gradeflow-bridge"
+params = {{ listen = ["tcp/127.0.0.1:{port}"], max_hz = {{ "src/tensr/preview" = 1.0 }} }}
+inputs = {{ x = {{ from = "src/tensor", queue = 1, overflow = "latest" }} }}
+"#
+    ));
+    let mut run = start_run(&s, &graph, &["--frames", "5"]);
+    let status = wait_for(&mut run, Duration::from_secs(30));
+    let log = log(&s);
+    assert!(!status.success(), "{log}");
+    assert!(
+        log.contains(r#"param "max_hz": "src/tensr/preview" is neither a format"#),
+        "{log}"
+    );
+}

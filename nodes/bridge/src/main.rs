@@ -139,6 +139,21 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
         }
     }
 
+    for key in max_hz.keys() {
+        let known = ["raw", "image", "preview", "json"].contains(&key.as_str())
+            || key
+                .rsplit_once('/')
+                .is_some_and(|(p, f)| ports.contains_key(p) && Format::from_name(f).is_some());
+        if !known {
+            return Err(param_error(
+                "max_hz",
+                format!(
+                    "{key:?} is neither a format (raw, image, preview, json) nor <node>/<output>/<format> of an input"
+                ),
+            ));
+        }
+    }
+
     let session = zenoh_options(ctx)?.open().map_err(Error::Usage)?;
     let mut channels = vec![];
     for (port, spec) in &ports {
