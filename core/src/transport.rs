@@ -259,16 +259,16 @@ impl ProducerPort {
     /// Learn which subscribers are latest-only (they may have come or gone since the last
     /// send): a scan of the service's few subscriber slots in shared memory.
     pub fn refresh_subscribers(&self) {
-        let mut latest = HashSet::new();
+        let Ok(mut latest) = self.latest_subscribers.lock() else {
+            return;
+        };
+        latest.clear();
         self.service.dynamic_config().list_subscribers(|s| {
             if s.subscriber_name.as_str() != LOSSLESS_SUBSCRIBER {
                 latest.insert(s.subscriber_id.value());
             }
             CallbackProgression::Continue
         });
-        if let Ok(mut l) = self.latest_subscribers.lock() {
-            *l = latest;
-        }
     }
 }
 

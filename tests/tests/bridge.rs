@@ -8,14 +8,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 use zenoh::Wait;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 fn start_host(s: &Scratch, graph: &std::path::Path, host: &str, args: &[&str]) -> Child {
     let log = std::fs::File::create(s.path(&format!("{host}.log"))).unwrap();
     Command::new(bin("gradeflow"))
@@ -38,6 +30,58 @@ fn host_log(s: &Scratch, host: &str) -> String {
 
 fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
     &summary["nodes"][id]
+}
+
+/// Wait for both supervisors of a split graph to finish, and their logs.
+fn finish_hosts(
+    s: &Scratch,
+    robot: &mut Child,
+    gpu: &mut Child,
+    robot_secs: u64,
+) -> (String, String) {
+    let st = wait_for(robot, Duration::from_secs(robot_secs));
+    let sg = wait_for(gpu, Duration::from_secs(30));
+    let (la, lb) = (host_log(s, "robot"), host_log(s, "gpu"));
+    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    (la, lb)
+}
+
+/// Host robot's `src` (synth) feeding host gpu's `sink` (verifying payloads, reporting to
+/// sink.json), both hosts on the Zenoh config file `config`, the robot serving on `endpoint`.
+fn src_to_remote_sink(
+    s: &Scratch,
+    endpoint: &str,
+    config: &str,
+    synth: &str,
+    tensor: &str,
+) -> std::path::PathBuf {
+    s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+default_host = "robot"
+
+[hosts.robot]
+endpoint = "{endpoint}"
+zenoh_config = "{config}"
+[hosts.gpu]
+zenoh_config = "{config}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = {{ {synth} }}
+[node.outputs.tensor]
+{tensor}
+
+[[node]]
+id = "sink"
+host = "gpu"
+exec = "gradeflow-sink"
+params = {{ verify = true, report = "{{dir}}/sink.json" }}
+inputs = {{ x = "src/tensor" }}
+"#
+    ))
 }
 
 #[test]
@@ -82,10 +126,7 @@ inputs = {{ back = "heavy/out" }}
     ));
     let mut gpu = start_host(&s, &graph, "gpu", &[]);
     let mut robot = start_host(&s, &graph, "robot", &["--frames", "1000"]);
-    let st = wait_for(&mut robot, Duration::from_secs(90));
-    let sg = wait_for(&mut gpu, Duration::from_secs(30));
-    let (la, lb) = (host_log(&s, "robot"), host_log(&s, "gpu"));
-    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    let (la, lb) = finish_hosts(&s, &mut robot, &mut gpu, 90);
     let report = s.json("sink.json");
     let back = &report["inputs"]["back"];
     assert_eq!(back["frames"], 1000, "{report}\n{la}\n{lb}");
@@ -216,9 +257,7 @@ fn a_secured_link_refuses_strangers_and_read_only_peers_cannot_inject_frames() {
     let _serial = serial();
     let s = Scratch::new("acl");
     let pa = free_port();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
+    let root = repo_root();
     let template = std::fs::read_to_string(root.join("zenoh/secure-tcp.json5")).unwrap();
     let users = s.path("users.txt");
     std::fs::copy(root.join("zenoh/users.txt.example"), &users).unwrap();
@@ -226,34 +265,13 @@ fn a_secured_link_refuses_strangers_and_read_only_peers_cannot_inject_frames() {
         .replace("tcp/127.0.0.1:7447", &format!("tcp/127.0.0.1:{pa}"))
         .replace("zenoh/users.txt", users.to_str().unwrap());
     std::fs::write(s.path("secure.json5"), text).unwrap();
-    let graph = s.graph(&format!(
-        r#"
-[graph]
-name = "{{name}}"
-default_host = "robot"
-
-[hosts.robot]
-endpoint = "tcp/127.0.0.1:{pa}"
-zenoh_config = "secure.json5"
-[hosts.gpu]
-zenoh_config = "secure.json5"
-
-[[node]]
-id = "src"
-exec = "gradeflow-synth"
-params = {{ rate_hz = 20.0, dtype = "f32", shape = [16] }}
-[node.outputs.tensor]
-dtype = "f32"
-shape = [16]
-
-[[node]]
-id = "sink"
-host = "gpu"
-exec = "gradeflow-sink"
-params = {{ verify = true, report = "{{dir}}/sink.json" }}
-inputs = {{ x = "src/tensor" }}
-"#
-    ));
+    let graph = src_to_remote_sink(
+        &s,
+        &format!("tcp/127.0.0.1:{pa}"),
+        "secure.json5",
+        r#"rate_hz = 20.0, dtype = "f32", shape = [16]"#,
+        "dtype = \"f32\"\nshape = [16]",
+    );
     let mut gpu = start_host(&s, &graph, "gpu", &[]);
     let mut robot = start_host(&s, &graph, "robot", &["--frames", "160"]);
     let key = format!("gradeflow/{}/src/tensor", s.name);
@@ -288,10 +306,7 @@ inputs = {{ x = "src/tensor" }}
             .unwrap();
         std::thread::sleep(Duration::from_millis(50));
     }
-    let st = wait_for(&mut robot, Duration::from_secs(60));
-    let sg = wait_for(&mut gpu, Duration::from_secs(30));
-    let (la, lb) = (host_log(&s, "robot"), host_log(&s, "gpu"));
-    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    let (_, lb) = finish_hosts(&s, &mut robot, &mut gpu, 60);
     let report = s.json("sink.json");
     let x = &report["inputs"]["x"];
     // 160 real frames and the 20 from user "graph" (their zero payload fails the pattern
@@ -447,9 +462,7 @@ fn the_tls_template_carries_a_split_graph_and_refuses_peers_without_a_certificat
     let s = Scratch::new("tls");
     tls_files(&s);
     let pa = free_port();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
+    let root = repo_root();
     let users = s.path("users.txt");
     std::fs::copy(root.join("zenoh/users.txt.example"), &users).unwrap();
     let dir = s.dir.path().display().to_string();
@@ -463,34 +476,13 @@ fn the_tls_template_carries_a_split_graph_and_refuses_peers_without_a_certificat
         .replace("zenoh/tls/server.key", &format!("{dir}/node.key"))
         .replace("zenoh/tls/client.key", &format!("{dir}/node.key"));
     std::fs::write(s.path("tls.json5"), text).unwrap();
-    let graph = s.graph(&format!(
-        r#"
-[graph]
-name = "{{name}}"
-default_host = "robot"
-
-[hosts.robot]
-endpoint = "tls/localhost:{pa}"
-zenoh_config = "tls.json5"
-[hosts.gpu]
-zenoh_config = "tls.json5"
-
-[[node]]
-id = "src"
-exec = "gradeflow-synth"
-params = {{ rate_hz = 50.0, dtype = "u8", shape = [4096] }}
-[node.outputs.tensor]
-dtype = "u8"
-shape = [4096]
-
-[[node]]
-id = "sink"
-host = "gpu"
-exec = "gradeflow-sink"
-params = {{ verify = true, report = "{{dir}}/sink.json" }}
-inputs = {{ x = "src/tensor" }}
-"#
-    ));
+    let graph = src_to_remote_sink(
+        &s,
+        &format!("tls/localhost:{pa}"),
+        "tls.json5",
+        r#"rate_hz = 50.0, dtype = "u8", shape = [4096]"#,
+        "dtype = \"u8\"\nshape = [4096]",
+    );
     let mut gpu = start_host(&s, &graph, "gpu", &[]);
     let mut robot = start_host(&s, &graph, "robot", &["--frames", "200"]);
     eventually(
@@ -526,10 +518,7 @@ inputs = {{ x = "src/tensor" }}
         "mTLS refuses a peer without a certificate"
     );
 
-    let st = wait_for(&mut robot, Duration::from_secs(60));
-    let sg = wait_for(&mut gpu, Duration::from_secs(30));
-    let (la, lb) = (host_log(&s, "robot"), host_log(&s, "gpu"));
-    assert!(st.success() && sg.success(), "robot:\n{la}\ngpu:\n{lb}");
+    let (la, lb) = finish_hosts(&s, &mut robot, &mut gpu, 60);
     let report = s.json("sink.json");
     assert_eq!(report["inputs"]["x"]["frames"], 200, "{report}\n{la}\n{lb}");
     assert_eq!(report["inputs"]["x"]["corrupt"], 0);

@@ -4,7 +4,7 @@
 //! Every file in `tests/graphs/bad/` states what it expects in its header comments
 //! (`# expect: …`, `# key: …`) and marks the offending line with `# <- error`.
 
-use gradeflow_tests::bin;
+use gradeflow_tests::{bin, repo_root};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -70,7 +70,7 @@ fn every_malformed_graph_is_rejected_with_file_line_and_key() {
 
 #[test]
 fn shipped_graphs_pass_the_check() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let root = repo_root();
     for file in ["graph.toml", "tests/graphs/good/all_features.toml"] {
         let out = Command::new(bin("gradeflow"))
             .arg("check")
@@ -87,7 +87,7 @@ fn shipped_graphs_pass_the_check() {
 
 #[test]
 fn graph_prints_dot_with_every_edge() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let root = repo_root();
     let out = Command::new(bin("gradeflow"))
         .arg("graph")
         .arg(root.join("tests/graphs/good/all_features.toml"))

@@ -2,7 +2,7 @@
 //! method scored on every frame, the tables and plots written; a graph it cannot evaluate is
 //! refused with the reason.
 
-use gradeflow_tests::{Scratch, bin, serial};
+use gradeflow_tests::{Scratch, bin, repo_root, serial};
 use std::process::{Command, Output, Stdio};
 
 fn gradeflow(s: &Scratch, args: &[&str]) -> Output {
@@ -26,9 +26,7 @@ fn text(out: &Output) -> String {
 fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
     let _serial = serial();
     let s = Scratch::new("eval");
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
+    let root = repo_root();
     let sim = gradeflow(
         &s,
         &[

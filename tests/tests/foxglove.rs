@@ -15,14 +15,6 @@ use tungstenite::client::IntoClientRequest;
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 fn connect(port: u16) -> WebSocket<MaybeTlsStream<TcpStream>> {
     let url = format!("ws://127.0.0.1:{port}");
     let deadline = Instant::now() + Duration::from_secs(20);

@@ -48,9 +48,7 @@ fn frames(path: &std::path::Path, port: &str) -> Vec<(u64, Vec<u8>)> {
 fn replaying_the_default_graphs_sensors_reproduces_its_outputs_bit_exactly() {
     let _serial = serial();
     let s = Scratch::new("record");
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
+    let root = repo_root();
     let text_in = std::fs::read_to_string(root.join("graph.toml")).unwrap();
     let graph = s.graph(
         &text_in

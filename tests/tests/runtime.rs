@@ -604,9 +604,7 @@ fn ipc_bench_measures_all_three_transports() {
 fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     let _serial = serial();
     let s = Scratch::new("default");
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap();
+    let root = repo_root();
     let text = std::fs::read_to_string(root.join("graph.toml")).unwrap();
     assert!(text.contains("name = \"default\""));
     let text = text

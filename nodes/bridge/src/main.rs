@@ -94,15 +94,6 @@ fn param_error(name: &str, message: impl Into<String>) -> Error {
     }
 }
 
-fn zenoh_options(ctx: &NodeContext) -> Result<ZenohOptions> {
-    let config: String = ctx.param("zenoh_config")?;
-    Ok(ZenohOptions {
-        config: (!config.is_empty()).then(|| ctx.graph().dir().join(config)),
-        listen: ctx.param("listen")?,
-        connect: ctx.param("connect")?,
-    })
-}
-
 fn bridge(ctx: &mut NodeContext) -> Result<()> {
     let link: bool = ctx.param("link")?;
     let graph = ctx.graph().name().to_string();
@@ -154,7 +145,9 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
         }
     }
 
-    let session = zenoh_options(ctx)?.open().map_err(Error::Usage)?;
+    let session = ZenohOptions::from_params(ctx, ctx.param("listen")?)?
+        .open()
+        .map_err(Error::Usage)?;
     let mut channels = vec![];
     for (port, spec) in &ports {
         let formats = match formats_param.get(port) {

@@ -66,36 +66,41 @@ fn free_port() -> Result<u16> {
         .port())
 }
 
-/// `gradeflow run` of `text` (with `{name}` replaced) in `dir`; returns its summary.
-fn run_graph(dir: &Path, file: &str, text: &str, args: &[&str]) -> Result<serde_json::Value> {
-    let name = format!(
-        "bench-{}-{}",
-        std::process::id(),
-        file.trim_end_matches(".toml")
-    );
-    let graph = dir.join(file);
-    std::fs::write(&graph, text.replace("{name}", &name))?;
-    let summary = dir.join(format!("{file}.summary.json"));
-    let log = dir.join(format!("{file}.log"));
-    let status = Command::new(std::env::current_exe()?)
-        .arg("run")
-        .arg(&graph)
+/// `gradeflow run GRAPH ARGS… --summary OUT.json`, quiet, its output in `OUT.log`/`OUT.err`.
+fn gradeflow_run(graph: &Path, out: &Path, args: &[&str]) -> Result<Command> {
+    let file = |ext: &str| out.with_extension(ext);
+    let mut cmd = Command::new(std::env::current_exe()?);
+    cmd.arg("run")
+        .arg(graph)
         .args(["--status-every", "0", "--summary"])
-        .arg(&summary)
+        .arg(file("json"))
         .args(args)
         .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&log)?)
-        .stderr(std::fs::File::create(dir.join(format!("{file}.err")))?)
-        .status()?;
-    if !status.success() {
+        .stdout(std::fs::File::create(file("log"))?)
+        .stderr(std::fs::File::create(file("err"))?);
+    Ok(cmd)
+}
+
+fn read_summary(out: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(out.with_extension("json"))?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// `gradeflow run` of `text` (with `{name}` replaced) in `dir`; returns its summary.
+fn run_graph(dir: &Path, file: &str, text: &str, args: &[&str]) -> Result<serde_json::Value> {
+    let stem = file.trim_end_matches(".toml");
+    let name = format!("bench-{}-{stem}", std::process::id());
+    let graph = dir.join(file);
+    std::fs::write(&graph, text.replace("{name}", &name))?;
+    let out = dir.join(stem);
+    if !gradeflow_run(&graph, &out, args)?.status()?.success() {
         bail!(
             "gradeflow run {} failed; see {}",
             graph.display(),
             dir.display()
         );
     }
-    let text = std::fs::read_to_string(&summary)?;
-    Ok(serde_json::from_str(&text)?)
+    read_summary(&out)
 }
 
 fn ms(v: &serde_json::Value, node: &str, field: &str) -> Result<f64> {
@@ -271,7 +276,7 @@ pub fn run(args: BridgeArgs) -> Result<ExitCode> {
             let port = free_port()?;
             let file = format!("edge-{r}-{}.toml", if bridge { "bridge" } else { "plain" });
             let s = run_graph(
-                dir.as_path(),
+                &dir,
                 &file,
                 &edge_graph(bridge.then_some(port)),
                 &["--frames", &frames],
@@ -321,7 +326,7 @@ pub fn run(args: BridgeArgs) -> Result<ExitCode> {
     );
     let port = free_port()?;
     let s = run_graph(
-        dir.as_path(),
+        &dir,
         "cpu.toml",
         &cpu_graph(port),
         &["--duration", &format!("{}s", args.cpu_seconds)],
@@ -340,35 +345,21 @@ pub fn run(args: BridgeArgs) -> Result<ExitCode> {
         args.hop_frames
     );
     let port = free_port()?;
-    let graph = dir.as_path().join("hop.toml");
+    let graph = dir.join("hop.toml");
     let name = format!("bench-{}-hop", std::process::id());
     std::fs::write(&graph, hop_graph(port).replace("{name}", &name))?;
     let spawn = |host: &str, extra: &[&str]| -> Result<std::process::Child> {
-        Ok(Command::new(std::env::current_exe()?)
-            .arg("run")
-            .arg(&graph)
-            .args(["--host", host, "--status-every", "0", "--summary"])
-            .arg(dir.as_path().join(format!("hop-{host}.json")))
-            .args(extra)
-            .stdin(Stdio::null())
-            .stdout(std::fs::File::create(
-                dir.as_path().join(format!("hop-{host}.log")),
-            )?)
-            .stderr(std::fs::File::create(
-                dir.as_path().join(format!("hop-{host}.err")),
-            )?)
-            .spawn()?)
+        let args = [&["--host", host][..], extra].concat();
+        Ok(gradeflow_run(&graph, &dir.join(format!("hop-{host}")), &args)?.spawn()?)
     };
     let hop_frames = args.hop_frames.to_string();
     let mut gpu = spawn("gpu", &[])?;
     let mut robot = spawn("robot", &["--frames", &hop_frames])?;
     let (a, b) = (robot.wait()?, gpu.wait()?);
     if !a.success() || !b.success() {
-        bail!("the two-host run failed; see {}", dir.as_path().display());
+        bail!("the two-host run failed; see {}", dir.display());
     }
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
-        dir.as_path().join("hop-gpu.json"),
-    )?)?;
+    let s = read_summary(&dir.join("hop-gpu"))?;
     let hop = Hop {
         path: "gradeflow: iceoryx2 -> @export -> zenoh -> @import -> iceoryx2",
         frames: s["nodes"]["sink"]["frames"].as_u64().unwrap_or(0),

@@ -57,12 +57,7 @@ struct Port {
 fn import(ctx: &mut NodeContext) -> Result<()> {
     let imports: Vec<String> = ctx.param("imports")?;
     let queue: usize = ctx.param("queue")?;
-    let config: String = ctx.param("zenoh_config")?;
-    let options = ZenohOptions {
-        config: (!config.is_empty()).then(|| ctx.graph().dir().join(config)),
-        listen: vec![],
-        connect: ctx.param("connect")?,
-    };
+    let options = ZenohOptions::from_params(ctx, vec![])?;
     let graph = ctx.graph().name().to_string();
     let host = ctx.graph().host().unwrap_or("local").to_string();
     let mut ports = imports
