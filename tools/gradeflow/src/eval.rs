@@ -247,6 +247,16 @@ fn quartiles(
     (rows.len(), Quartiles::of(&values))
 }
 
+/// Decimals that show `x` to `significant` digits (at least 3 decimals, so that metrics of
+/// one column line up; GE is ~0.004, where 3 decimals would leave one digit).
+fn decimals(x: f64, significant: i32) -> usize {
+    if x == 0.0 || !x.is_finite() {
+        return 3;
+    }
+    let leading = x.abs().log10().floor() as i32;
+    (significant - 1 - leading).clamp(3, 9) as usize
+}
+
 /// One row per method and condition: the CSV the issue names, and the same as Markdown with
 /// IQRs.
 fn tables(r: &Results) -> (String, String) {
@@ -268,10 +278,13 @@ fn tables(r: &Results) -> (String, String) {
             }
             let cells: Vec<(String, String)> = (0..METRICS.len())
                 .map(|k| match quartiles(r, m, g, k).1 {
-                    Some(q) => (
-                        format!("{:.4}", q.median),
-                        format!("{:.3} [{:.3}–{:.3}]", q.median, q.q1, q.q3),
-                    ),
+                    Some(q) => {
+                        let d = decimals(q.median, 3);
+                        (
+                            format!("{:.*}", decimals(q.median, 4).max(4), q.median),
+                            format!("{:.d$} [{:.d$}–{:.d$}]", q.median, q.q1, q.q3),
+                        )
+                    }
                     None => ("n/a".into(), "n/a".into()),
                 })
                 .collect();
@@ -544,4 +557,17 @@ where
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decimals;
+
+    #[test]
+    fn small_metrics_keep_their_significant_digits() {
+        assert_eq!(format!("{:.*}", decimals(0.003372, 3), 0.003372), "0.00337");
+        assert_eq!(format!("{:.*}", decimals(0.5884, 3), 0.5884), "0.588");
+        assert_eq!(format!("{:.*}", decimals(22.2867, 3), 22.2867), "22.287");
+        assert_eq!(decimals(0.0, 3), 3);
+    }
 }
