@@ -6,7 +6,7 @@ Run from the repository root, in the virtual environment of tools/golden/xwr_fft
     python3 -m venv /tmp/xwr && /tmp/xwr/bin/pip install xwr==0.5.1 numpy \\
         && /tmp/xwr/bin/python tools/bench/fft_vs_xwr.py [--iters 300] [--cases grt hann_az16]
 
-It builds and runs `cargo run --release -p gradeflow-fft --example bench_fft` (which prints
+It builds `bench_fft` (`cargo build --release --workspace --example bench_fft`) and runs it (it prints
 JSON), times xwr in this process on the same frames, both pinned to the same CPU (`--cpu`,
 default the last one this process may use), and prints both with the ratio. Stages:
 
@@ -18,6 +18,9 @@ default the last one this process may use), and prints both with the ratio. Stag
   numpy equivalent of `xwr.nn.PhaseAngle` (np.abs, np.angle, % 2 pi, np.stack), which xwr
   itself only offers through torch.
 - `from_int16`: the same from the raw int16 IIQQ frame (xwr's RSP converts it itself).
+- `fft_calls` (Rust only): the range and Doppler FFTs alone, as rustfft runs them for this
+  frame with nothing around them; the floor of `spectrum` for any implementation on rustfft,
+  printed against xwr's spectrum time.
 
 The bar (issue 3): the node's median <= 2 ms on one core and >= 5x faster than xwr.
 """
@@ -107,7 +110,7 @@ def main() -> int:
         parser.error("--iters must be at least 200")
 
     if not args.no_build:
-        subprocess.run(["cargo", "build", "--release", "-p", "gradeflow-fft", "--example",
+        subprocess.run(["cargo", "build", "--release", "--workspace", "--example",
                         "bench_fft"], cwd=ROOT, check=True)
     target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
     exe = target / "release" / "examples" / "bench_fft"
@@ -146,6 +149,11 @@ def main() -> int:
             ratio = x["median_ms"] / r["median_ms"]
             print(f"  {stage:<11} {r['median_ms']:>11.3f} {r['p99_ms']:>7.3f} "
                   f"{x['median_ms']:>11.3f} {x['p99_ms']:>7.3f} {ratio:>8.1f}x")
+        calls = rust["stages"].get("fft_calls")
+        if calls:  # null for cases with range or Doppler padding
+            print(f"  {'fft_calls':<11} {calls['median_ms']:>11.3f} {calls['p99_ms']:>7.3f} "
+                  f"{'':>11} {'':>7} {xwr['spectrum']['median_ms'] / calls['median_ms']:>8.1f}x  "
+                  "(rustfft calls alone, against xwr's spectrum)")
         if name == "grt":
             node = rust["stages"]["node"]["median_ms"]
             ratio = xwr["node"]["median_ms"] / node

@@ -8,7 +8,8 @@
 set -euo pipefail
 models=${1:-models/grade-sim}
 python=${2:-python3}
-cargo build --release -q -p gradeflow-onnx --example time_models
+# --workspace: the same feature set as the workspace build, so nothing is rebuilt for it
+cargo build --release -q --workspace --example time_models
 tract=$(target/release/examples/time_models "$models" 200)
 ort=$("$python" tools/train/bench_ort.py --models "$models" --runs 200)
 "$python" - "$tract" "$ort" <<'PY'

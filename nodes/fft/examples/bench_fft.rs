@@ -2,16 +2,20 @@
 //! `tools/bench/fft_vs_xwr.py`, which runs xwr's numpy RSP on the same frames beside it.
 //!
 //! ```text
-//! cargo run --release -p gradeflow-fft --example bench_fft -- [--case grt] [--iters 500]
+//! cargo build --release --workspace --example bench_fft
+//! target/release/examples/bench_fft [--case grt] [--iters 500]
 //! ```
 //!
-//! `--case` names a case of `tests/golden/fft/golden.json` (its frames and xwr options). Four
+//! `--case` names a case of `tests/golden/fft/golden.json` (its frames and xwr options). Five
 //! stages are timed, each over `--iters` frames after a warm-up, cycling through the case's
 //! frames: `spectrum` (complex frame → complex spectrum, what xwr computes),
 //! `representation` (spectrum → magnitude/phase tensor on its own), `node` (frame → that
-//! tensor in one pass: the node's whole per-frame work short of the IPC) and `from_int16`
-//! (the DCA1000 conversion first, as for a raw capture). The process is single-threaded;
-//! the script pins it to one CPU. Prints one JSON object.
+//! tensor in one pass: the node's whole per-frame work short of the IPC), `from_int16`
+//! (the DCA1000 conversion first, as for a raw capture) and `fft_calls`: the range and
+//! Doppler FFTs alone, planned as the processor plans them, with nothing around them (no
+//! transpose, angle transform or store): the floor of `spectrum` for any implementation on
+//! rustfft. The process is single-threaded; the script pins it to one CPU. Prints one JSON
+//! object.
 
 use gradeflow_fft::{Complex32, Processor, Representation, iq_from_iiqq, iq_from_iiqq_into};
 use serde_json::{Value, json};
@@ -86,6 +90,7 @@ fn main() -> Result<(), String> {
         p.represent(&scratch_iq, &repr, &mut out)
             .map_err(|e| e.to_string())
     })?;
+    let fft_calls = fft_calls(&p, &iq, iters)?;
     let report = json!({
         "case": case_name,
         "input_shape": p.input_shape(),
@@ -98,10 +103,38 @@ fn main() -> Result<(), String> {
             "representation": representation,
             "node": node,
             "from_int16": from_int16,
+            "fft_calls": fft_calls,
         },
     });
     println!("{report}");
     Ok(())
+}
+
+/// Times the frame's range FFTs (one per chirp and channel) and Doppler FFTs (one per channel
+/// and range bin) back to back, each out of place from a buffer of the right size, as
+/// `Processor::spectrum` calls them for a frame without windows or padding; `null` for a case
+/// with range or Doppler padding.
+fn fft_calls(p: &Processor, iq: &[Vec<Complex32>], iters: usize) -> Result<Value, String> {
+    let ([chirps, _, _, samples], [doppler, _, _, range]) = (p.input_shape(), p.output_shape());
+    if samples != range || chirps != doppler {
+        return Ok(Value::Null);
+    }
+    let mut planner = rustfft::FftPlanner::<f32>::new();
+    let (range_fft, doppler_fft) = (
+        planner.plan_fft_forward(range),
+        planner.plan_fft_forward(doppler),
+    );
+    let scratch_len = range_fft
+        .get_immutable_scratch_len()
+        .max(doppler_fft.get_immutable_scratch_len());
+    let mut scratch = vec![Complex32::ZERO; scratch_len];
+    let mut ranged = vec![Complex32::ZERO; iq[0].len()];
+    let mut out = vec![Complex32::ZERO; iq[0].len()];
+    time(iters, |i| {
+        range_fft.process_immutable_with_scratch(&iq[i % iq.len()], &mut ranged, &mut scratch);
+        doppler_fft.process_immutable_with_scratch(&ranged, &mut out, &mut scratch);
+        Ok(())
+    })
 }
 
 /// Median, p99, mean and min in milliseconds of `iters` calls after `iters / 10 + 5`
