@@ -1,5 +1,9 @@
 //! Per-frame cost of the camera simulator, and a raw dump of one frame for a look:
-//! `cargo run --release -p gradeflow-camera --example render_timing -- [OUT_PREFIX]`.
+//!
+//! ```text
+//! cargo build --release --workspace --example render_timing
+//! target/release/examples/render_timing [OUT_PREFIX]
+//! ```
 use gradeflow_camera::{Camera, Intrinsics};
 use gradeflow_scene::Building;
 use std::time::Instant;

@@ -1,6 +1,6 @@
 //! Time all metrics (without LPIPS) of one 128 × 256 frame on one core, over frames of the
-//! simulated test split: `cargo run --release -p gradeflow-metrics --example frame_time --
-//! /work/data/test-raw [frames]` (a `gradeflow simulate` directory; the prediction is the
+//! simulated test split: `cargo build --release --workspace --example frame_time &&
+//! target/release/examples/frame_time /work/data/test-raw [frames]` (a `gradeflow simulate` directory; the prediction is the
 //! ground truth of the next frame, a realistic amount of disagreement).
 
 use gradeflow_metrics::{Intrinsics, MetricsConfig, evaluate};

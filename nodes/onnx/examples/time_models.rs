@@ -1,7 +1,10 @@
 //! Time every model of a model set in tract on one thread, on its parity inputs, and print
 //! JSON `{model: {median_ms, p90_ms}}` — the tract half of `tools/bench/tract_vs_ort.sh`.
 //!
-//! `cargo run --release -p gradeflow-onnx --example time_models -- models/grade-sim [runs]`
+//! ```text
+//! cargo build --release --workspace --example time_models
+//! target/release/examples/time_models models/grade-sim [runs]
+//! ```
 
 use gradeflow_onnx::Model;
 use gradeflow_onnx::parity::read_inputs;

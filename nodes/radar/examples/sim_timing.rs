@@ -1,4 +1,9 @@
-//! Per-frame cost of the radar simulator: `cargo run --release -p gradeflow-radar --example sim_timing`.
+//! Per-frame cost of the radar simulator:
+//!
+//! ```text
+//! cargo build --release --workspace --example sim_timing
+//! target/release/examples/sim_timing
+//! ```
 use gradeflow_radar::FmcwConfig;
 use gradeflow_radar::sim::{self, SimParams, Synthesizer};
 use gradeflow_scene::Building;
