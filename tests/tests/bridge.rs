@@ -1,6 +1,7 @@
 //! The Zenoh bridge with real Zenoh peers on loopback: `gradeflow monitor` against a
 //! running graph, a graph split across two supervisors, and a secured link that refuses
-//! peers without credentials and drops what a read-only peer tries to publish.
+//! peers without credentials, drops what a read-only peer tries to publish, and counts the
+//! malformed messages a trusted peer sends.
 
 use gradeflow_core::tensor::{DType, TensorHeader};
 use gradeflow_tests::*;
@@ -304,6 +305,19 @@ fn a_secured_link_refuses_strangers_and_read_only_peers_cannot_inject_frames() {
             .put(&key, wire_message(2_000_000 + f, 16))
             .wait()
             .unwrap();
+        // Malformed messages from a trusted peer that does not share the graph file: bytes
+        // that are no message, a u8 tensor for the f32 port, an f32 tensor of the wrong
+        // shape. Each is refused by the importing host and counted there.
+        let wrong_dtype = {
+            let mut h = TensorHeader::new(DType::U8, &[16]).unwrap();
+            h.seq = 3_000_000 + f;
+            let mut out = vec![];
+            gradeflow_core::wire::encode(&h, &[0u8; 16], &mut out);
+            out
+        };
+        for bad in [vec![0xAB; 40], wrong_dtype, wire_message(4_000_000 + f, 8)] {
+            trusted.put(&key, bad).wait().unwrap();
+        }
         std::thread::sleep(Duration::from_millis(50));
     }
     let (_, lb) = finish_hosts(&s, &mut robot, &mut gpu, 60);
@@ -314,6 +328,9 @@ fn a_secured_link_refuses_strangers_and_read_only_peers_cannot_inject_frames() {
     assert_eq!(x["frames"], 180, "{report}\n{lb}");
     assert_eq!(x["corrupt"], 20, "{report}");
     assert!(x["last_frame"].as_u64().unwrap() >= 2_000_000, "{report}");
+    let import = node(&s.json("gpu.json"), "@import").clone();
+    assert_eq!(import["dropped_malformed"], 60, "{import}\n{lb}");
+    assert!(lb.contains("malformed message"), "{lb}");
 }
 
 #[test]
