@@ -9,6 +9,7 @@ use gradeflow_metrics::Condition;
 use gradeflow_metrics::summary::{Group, METRICS, Quartiles};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -335,36 +336,23 @@ fn plots(r: &Results, out: &Path) -> Result<()> {
         for ext in ["png", "svg"] {
             let cdf = out.join(format!("cdf_{name}.{ext}"));
             let smoke = out.join(format!("{name}_vs_smoke.{ext}"));
+            let size = (800, 500);
             let drawn = if ext == "png" {
-                draw_cdf(
-                    BitMapBackend::new(&cdf, (800, 500)).into_drawing_area(),
+                draw_both(
+                    BitMapBackend::new(&cdf, size).into_drawing_area(),
+                    BitMapBackend::new(&smoke, size).into_drawing_area(),
                     r,
                     k,
                     label,
                 )
-                .and_then(|_| {
-                    draw_vs_smoke(
-                        BitMapBackend::new(&smoke, (800, 500)).into_drawing_area(),
-                        r,
-                        k,
-                        label,
-                    )
-                })
             } else {
-                draw_cdf(
-                    SVGBackend::new(&cdf, (800, 500)).into_drawing_area(),
+                draw_both(
+                    SVGBackend::new(&cdf, size).into_drawing_area(),
+                    SVGBackend::new(&smoke, size).into_drawing_area(),
                     r,
                     k,
                     label,
                 )
-                .and_then(|_| {
-                    draw_vs_smoke(
-                        SVGBackend::new(&smoke, (800, 500)).into_drawing_area(),
-                        r,
-                        k,
-                        label,
-                    )
-                })
             };
             drawn.map_err(|e| anyhow::anyhow!("plotting {name}: {e}"))?;
         }
@@ -386,6 +374,21 @@ fn color(i: usize) -> RGBColor {
         RGBColor(127, 127, 127),
     ];
     COLORS[i % COLORS.len()]
+}
+
+/// The CDF plot and the smoke-density plot of metric `k`, on one kind of backend.
+fn draw_both<DB: DrawingBackend>(
+    cdf: DrawingArea<DB, Shift>,
+    smoke: DrawingArea<DB, Shift>,
+    r: &Results,
+    k: usize,
+    label: &str,
+) -> PlotResult
+where
+    DB::ErrorType: 'static,
+{
+    draw_cdf(cdf, r, k, label)?;
+    draw_vs_smoke(smoke, r, k, label)
 }
 
 fn draw_cdf<DB: DrawingBackend>(
@@ -418,15 +421,50 @@ where
         (Some(&lo), Some(&hi)) if lo.is_finite() && hi > lo => (lo, hi),
         _ => (0.0, 1.0),
     };
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(&root);
+    chart
         .caption(format!("CDF of {label} per frame"), ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(42)
-        .y_label_area_size(52)
-        .build_cartesian_2d(lo..hi, 0.0..1.0)?;
+        .y_label_area_size(52);
+    // Errors an order of magnitude apart (CFAR's CD is ~60× the learned models') would share
+    // a few pixels on a linear axis. SSIM is a similarity in [-1, 1] and stays linear.
+    if METRICS[k] != "SSIM" && lo > 0.0 && hi / lo > 10.0 {
+        let x = (lo..hi).log_scale();
+        cdf_curves(
+            &mut chart,
+            x,
+            &per_method,
+            r,
+            hi,
+            &format!("{label} (log scale)"),
+        )?;
+    } else {
+        cdf_curves(&mut chart, lo..hi, &per_method, r, hi, label)?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// One curve per method (values sorted, clipped at `hi`) on x axis `x`.
+fn cdf_curves<DB, X>(
+    builder: &mut ChartBuilder<'_, '_, DB>,
+    x: X,
+    per_method: &[Vec<f64>],
+    r: &Results,
+    hi: f64,
+    x_desc: &str,
+) -> PlotResult
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+    X: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = builder.build_cartesian_2d(x, 0.0..1.0)?;
     chart
         .configure_mesh()
-        .x_desc(label)
+        .x_desc(x_desc)
         .y_desc("fraction of frames")
         .draw()?;
     for (m, v) in per_method.iter().enumerate() {
@@ -451,7 +489,6 @@ where
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()?;
-    root.present()?;
     Ok(())
 }
 
