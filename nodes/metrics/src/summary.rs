@@ -29,11 +29,16 @@ pub struct Quartiles {
 impl Quartiles {
     /// `None` for no values.
     pub fn of(values: &[f64]) -> Option<Quartiles> {
-        if values.is_empty() {
-            return None;
-        }
         let mut v = values.to_vec();
         v.sort_by(f64::total_cmp);
+        Quartiles::of_sorted(&v)
+    }
+
+    /// [`of`](Self::of) for values already in ascending order (`f64::total_cmp`).
+    pub fn of_sorted(v: &[f64]) -> Option<Quartiles> {
+        if v.is_empty() {
+            return None;
+        }
         let q = |p: f64| {
             let x = p * (v.len() - 1) as f64;
             let (i, f) = (x.floor() as usize, x.fract());
@@ -97,11 +102,22 @@ impl Group {
     }
 }
 
-/// Every frame's metrics, kept by condition.
+/// Every frame's metrics, kept sorted per group and metric: the node reports running
+/// quartiles on every frame, and a sort of the whole history per frame would grow with the
+/// run's length (an hour at 10 Hz is 36,000 values per metric) until it broke the frame
+/// budget. An insertion moves at most that many values; a lookup is constant.
 #[derive(Debug, Clone, Default)]
 pub struct Summary {
-    by_condition: BTreeMap<Condition, Vec<[Option<f64>; 7]>>,
+    /// Indexed like [`Group::ALL`].
+    groups: [SortedGroup; 6],
     flagged: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+struct SortedGroup {
+    frames: usize,
+    /// Per metric of [`METRICS`], its values in ascending order (`f64::total_cmp`).
+    values: [Vec<f64>; 7],
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -115,14 +131,22 @@ impl Summary {
         if !m.flags.is_empty() {
             self.flagged += 1;
         }
-        self.by_condition
-            .entry(condition)
-            .or_default()
-            .push(values(m));
+        let row = values(m);
+        for (group, sorted) in Group::ALL.iter().zip(&mut self.groups) {
+            if !group.contains(condition) {
+                continue;
+            }
+            sorted.frames += 1;
+            for (v, x) in sorted.values.iter_mut().zip(row) {
+                if let Some(x) = x {
+                    v.insert(v.partition_point(|y| y.total_cmp(&x).is_le()), x);
+                }
+            }
+        }
     }
 
     pub fn frames(&self) -> usize {
-        self.by_condition.values().map(Vec::len).sum()
+        self.group_values(Group::All).frames
     }
 
     /// Frames with at least one [`crate::Flag`].
@@ -130,24 +154,23 @@ impl Summary {
         self.flagged
     }
 
+    fn group_values(&self, g: Group) -> &SortedGroup {
+        let i = Group::ALL
+            .iter()
+            .position(|&x| x == g)
+            .expect("in Group::ALL");
+        &self.groups[i]
+    }
+
     pub fn group(&self, g: Group) -> GroupSummary {
-        let rows: Vec<&[Option<f64>; 7]> = self
-            .by_condition
-            .iter()
-            .filter(|(c, _)| g.contains(**c))
-            .flat_map(|(_, v)| v)
-            .collect();
-        let metrics = METRICS
-            .iter()
-            .enumerate()
-            .map(|(i, name)| {
-                let v: Vec<f64> = rows.iter().filter_map(|r| r[i]).collect();
-                (*name, Quartiles::of(&v))
-            })
-            .collect();
+        let sorted = self.group_values(g);
         GroupSummary {
-            frames: rows.len(),
-            metrics,
+            frames: sorted.frames,
+            metrics: METRICS
+                .iter()
+                .zip(&sorted.values)
+                .map(|(name, v)| (*name, Quartiles::of_sorted(v)))
+                .collect(),
         }
     }
 
@@ -171,5 +194,38 @@ mod tests {
         let q = Quartiles::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
         assert_eq!((q.q1, q.median, q.q3), (1.75, 2.5, 3.25));
         assert!(Quartiles::of(&[]).is_none());
+    }
+
+    #[test]
+    fn running_quartiles_equal_those_of_all_values_of_the_group() {
+        let mut summary = Summary::default();
+        let mut seen: Vec<(Condition, [Option<f64>; 7])> = vec![];
+        // A fixed pseudo-random sequence with repeated values, one metric missing at times.
+        let mut x: u64 = 12345;
+        for i in 0..500 {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let condition = Condition::ALL[(x >> 60) as usize % 4];
+            let v = ((x >> 40) % 97) as f64 / 10.0;
+            let m = FrameMetrics {
+                mae: Some(v),
+                ssim: Some(1.0 - v / 10.0),
+                chamfer: (i % 3 != 0).then_some(v * v),
+                ..FrameMetrics::default()
+            };
+            summary.add(condition, &m);
+            seen.push((condition, values(&m)));
+        }
+        for g in Group::ALL {
+            let rows: Vec<_> = seen.iter().filter(|(c, _)| g.contains(*c)).collect();
+            let got = summary.group(g);
+            assert_eq!(got.frames, rows.len(), "{g:?}");
+            for (k, name) in METRICS.iter().enumerate() {
+                let v: Vec<f64> = rows.iter().filter_map(|(_, r)| r[k]).collect();
+                assert_eq!(got.metrics[name], Quartiles::of(&v), "{g:?} {name}");
+            }
+        }
+        assert_eq!(summary.frames(), 500);
     }
 }
