@@ -120,6 +120,11 @@ impl<T> Aligner<T> {
         self.ended[port] = true;
     }
 
+    /// Input `port` has ended and everything it queued has been handed out.
+    pub fn drained(&self, port: usize) -> bool {
+        self.ended[port] && self.queues[port].is_empty()
+    }
+
     /// Every input has ended and nothing is left to deliver.
     pub fn finished(&self) -> bool {
         self.ended.iter().all(|e| *e) && self.queues.iter().all(VecDeque::is_empty)
@@ -378,7 +383,9 @@ mod tests {
         assert!(set.is_none());
         assert_eq!(drops, Drops::default());
         a.push(1, 5, 5, t);
+        assert!(!a.drained(0), "frame 5 of input 0 is still queued");
         assert_eq!(a.next(t).0.unwrap().frame_id, 5);
+        assert!(a.drained(0) && !a.drained(1));
     }
 
     #[test]

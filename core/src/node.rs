@@ -1037,6 +1037,15 @@ impl Inputs {
         self
     }
 
+    /// Input `name` has sent end-of-stream and every frame it sent before has been returned
+    /// by [`recv`](Self::recv) (or dropped by alignment). `false` for an unknown name.
+    pub fn ended(&self, name: &str) -> bool {
+        self.ports
+            .iter()
+            .position(|p| p.name == name)
+            .is_some_and(|i| self.aligner.drained(i))
+    }
+
     /// The next input set, or `None` when every input has ended or the node is stopping.
     pub fn recv(&mut self) -> Result<Option<InputSet>> {
         loop {

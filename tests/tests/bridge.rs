@@ -155,6 +155,69 @@ inputs = {{ back = "heavy/out" }}
     );
 }
 
+/// Two exported ports, `short` ending after 100 frames and `long` running on: the remote
+/// consumer of `short` finishes while `long` still runs.
+#[test]
+fn a_port_that_ends_early_ends_on_the_remote_host_while_the_others_run_on() {
+    let _serial = serial();
+    let s = Scratch::new("early_end");
+    let pa = free_port();
+    let source = |id: &str, frames: u32| {
+        format!(
+            r#"
+[[node]]
+id = "{id}"
+exec = "gradeflow-synth"
+params = {{ rate_hz = 200.0, dtype = "f32", shape = [16], frames = {frames} }}
+[node.outputs.tensor]
+dtype = "f32"
+shape = [16]
+
+[[node]]
+id = "sink_{id}"
+host = "gpu"
+exec = "gradeflow-sink"
+params = {{ verify = true, report = "{{dir}}/{id}.json" }}
+inputs = {{ x = "{id}/tensor" }}
+"#
+        )
+    };
+    let graph = s.graph(&format!(
+        r#"
+[graph]
+name = "{{name}}"
+default_host = "robot"
+
+[hosts.robot]
+endpoint = "tcp/127.0.0.1:{pa}"
+[hosts.gpu]
+{}{}"#,
+        source("short", 100),
+        source("long", 2400)
+    ));
+    let mut gpu = start_host(&s, &graph, "gpu", &[]);
+    let mut robot = start_host(&s, &graph, "robot", &[]);
+    let report = |id: &str| {
+        std::fs::read_to_string(s.path(&format!("{id}.json")))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    };
+    // `short` ends half a second after the first frame, `long` 12 s after it.
+    let short = eventually(
+        Duration::from_secs(8),
+        "the consumer of short to finish",
+        || report("short"),
+    );
+    assert!(
+        report("long").is_none() && robot.try_wait().unwrap().is_none(),
+        "short's consumer must finish while long still runs"
+    );
+    assert_eq!(short["inputs"]["x"]["frames"], 100, "{short}");
+    let (la, lb) = finish_hosts(&s, &mut robot, &mut gpu, 60);
+    let long = report("long").unwrap();
+    assert_eq!(long["inputs"]["x"]["frames"], 2400, "{long}\n{la}\n{lb}");
+}
+
 #[test]
 fn losing_the_remote_host_never_stops_the_local_graph() {
     let _serial = serial();

@@ -15,7 +15,7 @@ use gradeflow_bridge::status::StatusBoard;
 use gradeflow_core::graph::{OutputSpec, split_port};
 use gradeflow_core::prelude::*;
 use gradeflow_core::wire;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -285,6 +285,9 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
             .join(", ")
     );
     let mut errors = 0u64;
+    // Inputs whose end-of-stream has been passed on: each port's travels as soon as the
+    // next input set shows it ended, so its remote consumers need not wait for the others.
+    let mut ended: BTreeSet<String> = BTreeSet::new();
     while let Some(set) = rx.recv()? {
         for (name, x) in set.iter() {
             let port = &inputs[name];
@@ -324,14 +327,17 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
                 }
             }
         }
+        for name in inputs.keys().filter(|n| rx.ended(n)) {
+            if ended.insert(name.clone()) {
+                end_of_stream(&channels, &ports, &inputs[name]);
+            }
+        }
     }
     // End-of-stream travels too, so a remote host's consumers finish with ours.
-    for ch in channels.iter().filter(|c| c.format == Format::Raw) {
-        let mut h = TensorHeader::new(ports[&ch.port].dtype, &[0]).expect("rank 1");
-        h.flags = flags::END_OF_STREAM;
-        let mut bytes = vec![];
-        wire::encode(&h, &[], &mut bytes);
-        let _ = ch.publisher.put(bytes).wait();
+    for (name, port) in &inputs {
+        if !ended.contains(name) {
+            end_of_stream(&channels, &ports, port);
+        }
     }
     if let Some((stop, t)) = status_thread {
         stop.store(true, Ordering::Relaxed);
@@ -340,6 +346,20 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
     drop(queryables);
     let _ = session.close().wait();
     Ok(())
+}
+
+/// Put end-of-stream on the raw key of `port`, as a producer's last message.
+fn end_of_stream(channels: &[Channel], ports: &BTreeMap<String, OutputSpec>, port: &str) {
+    for ch in channels
+        .iter()
+        .filter(|c| c.format == Format::Raw && c.port == port)
+    {
+        let mut h = TensorHeader::new(ports[port].dtype, &[0]).expect("rank 1");
+        h.flags = flags::END_OF_STREAM;
+        let mut bytes = vec![];
+        wire::encode(&h, &[], &mut bytes);
+        let _ = ch.publisher.put(bytes).wait();
+    }
 }
 
 fn node_of(port: &str) -> String {

@@ -28,6 +28,11 @@ fn main() -> ExitCode {
             .help("tensor shape, e.g. [128, 256]"),
     )
     .param(
+        ParamContract::int("frames")
+            .default(0)
+            .help("end the stream after this many frames (0: run until stopped)"),
+    )
+    .param(
         ParamContract::path("from_file")
             .default("")
             .help("raw little-endian tensor to publish every frame"),
@@ -40,6 +45,7 @@ fn main() -> ExitCode {
     run_node(contract, |ctx| {
         let rate: f64 = ctx.param("rate_hz")?;
         let shape: Vec<u64> = ctx.param("shape")?;
+        let frames: u64 = ctx.param("frames")?;
         let from_file: String = ctx.param("from_file")?;
         let out = ctx.output("tensor")?;
         let fixed = if from_file.is_empty() {
@@ -65,6 +71,9 @@ fn main() -> ExitCode {
         };
         let mut pacer = ctx.pacer(rate);
         while let Some(meta) = ctx.next_frame(&mut pacer) {
+            if frames > 0 && meta.frame_id >= frames {
+                break;
+            }
             match &fixed {
                 Some(bytes) => out.publish(meta, &shape, |buf| buf.copy_from_slice(bytes))?,
                 None => out.publish(meta, &shape, |buf| fill_pattern(buf, meta.frame_id))?,
