@@ -27,6 +27,8 @@ pub mod prelude {
     pub use crate::contract::{Contract, ParamContract, PortContract};
     pub use crate::error::{Error, Result};
     pub use crate::graph::Dim;
-    pub use crate::node::{FrameMeta, InputSet, Inputs, NodeContext, Output, Received, run_node};
+    pub use crate::node::{
+        FrameMeta, InputEvent, InputSet, Inputs, NodeContext, Output, Received, run_node,
+    };
     pub use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
 }

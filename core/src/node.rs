@@ -685,6 +685,7 @@ impl NodeContext {
         };
         Ok(Inputs {
             aligner,
+            ended_reported: vec![false; ports.len()],
             ports,
             waiter,
             wake: spec.wake,
@@ -1013,10 +1014,21 @@ self_cell::self_cell!(
     }
 );
 
+/// What [`Inputs::next_event`] returns.
+pub enum InputEvent {
+    /// The next aligned input set.
+    Set(InputSet),
+    /// This input sent end-of-stream, and every frame it sent before has been returned in a
+    /// set (or dropped by alignment).
+    Ended(String),
+}
+
 /// A node's inputs. [`recv`](Inputs::recv) returns the next aligned set.
 pub struct Inputs {
     ports: Vec<InputPort>,
     aligner: Aligner<Received>,
+    /// Per port: [`InputEvent::Ended`] has been returned for it.
+    ended_reported: Vec<bool>,
     waiter: Waiter,
     wake: WakeMode,
     /// Look for data this often instead of being woken by producers ([`Inputs::polled`]).
@@ -1037,17 +1049,21 @@ impl Inputs {
         self
     }
 
-    /// Input `name` has sent end-of-stream and every frame it sent before has been returned
-    /// by [`recv`](Self::recv) (or dropped by alignment). `false` for an unknown name.
-    pub fn ended(&self, name: &str) -> bool {
-        self.ports
-            .iter()
-            .position(|p| p.name == name)
-            .is_some_and(|i| self.aligner.drained(i))
-    }
-
     /// The next input set, or `None` when every input has ended or the node is stopping.
     pub fn recv(&mut self) -> Result<Option<InputSet>> {
+        loop {
+            match self.next_event()? {
+                Some(InputEvent::Set(set)) => return Ok(Some(set)),
+                Some(InputEvent::Ended(_)) => continue,
+                None => return Ok(None),
+            }
+        }
+    }
+
+    /// [`recv`](Self::recv), and also each input's end the moment it is reached, for nodes
+    /// that pass ends on per input (a bridge: one port's remote consumers finish while the
+    /// others run on). `None` when every input has ended or the node is stopping.
+    pub fn next_event(&mut self) -> Result<Option<InputEvent>> {
         loop {
             if stop_requested() {
                 return Ok(None);
@@ -1056,7 +1072,13 @@ impl Inputs {
             let (set, drops) = self.aligner.next(Instant::now());
             self.shared.add_drops(drops);
             if let Some(set) = set {
-                return Ok(Some(self.deliver(set)));
+                return Ok(Some(InputEvent::Set(self.deliver(set))));
+            }
+            if let Some(i) =
+                (0..self.ports.len()).find(|&i| !self.ended_reported[i] && self.aligner.drained(i))
+            {
+                self.ended_reported[i] = true;
+                return Ok(Some(InputEvent::Ended(self.ports[i].name.clone())));
             }
             if self.aligner.finished() {
                 return Ok(None);

@@ -285,10 +285,18 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
             .join(", ")
     );
     let mut errors = 0u64;
-    // Inputs whose end-of-stream has been passed on: each port's travels as soon as the
-    // next input set shows it ended, so its remote consumers need not wait for the others.
+    // Inputs whose end-of-stream has been passed on: each port's travels the moment it
+    // ends, so its remote consumers need not wait for the others.
     let mut ended: BTreeSet<String> = BTreeSet::new();
-    while let Some(set) = rx.recv()? {
+    while let Some(event) = rx.next_event()? {
+        let set = match event {
+            InputEvent::Set(set) => set,
+            InputEvent::Ended(name) => {
+                end_of_stream(&channels, &ports, &inputs[&name]);
+                ended.insert(name);
+                continue;
+            }
+        };
         for (name, x) in set.iter() {
             let port = &inputs[name];
             {
@@ -327,13 +335,8 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
                 }
             }
         }
-        for name in inputs.keys().filter(|n| rx.ended(n)) {
-            if ended.insert(name.clone()) {
-                end_of_stream(&channels, &ports, &inputs[name]);
-            }
-        }
     }
-    // End-of-stream travels too, so a remote host's consumers finish with ours.
+    // Stopped before every input ended: the rest end here, so remote consumers finish too.
     for (name, port) in &inputs {
         if !ended.contains(name) {
             end_of_stream(&channels, &ports, port);
