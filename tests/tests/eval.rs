@@ -1,6 +1,6 @@
 //! `gradeflow eval` end to end: a small simulated split through the evaluation graph, every
 //! method scored on every frame, the tables and plots written; a graph it cannot evaluate is
-//! refused with the reason.
+//! refused with the reason, and so is a paired comparison that names a method it does not score.
 
 use gradeflow_tests::{Scratch, bin, repo_root, serial};
 use std::process::{Command, Output, Stdio};
@@ -50,16 +50,40 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
     let graph = graph.to_str().unwrap();
     let out = gradeflow(
         &s,
-        &["eval", "--graph", graph, "--data", "data", "--out", "out"],
+        &[
+            "eval",
+            "--graph",
+            graph,
+            "--data",
+            "data",
+            "--out",
+            "out",
+            "--paired",
+            "grade:grade_clear_rgb",
+        ],
     );
     assert!(out.status.success(), "{}", text(&out));
+    let paired = std::fs::read_to_string(s.path("out/paired.csv")).unwrap();
+    let all = paired
+        .lines()
+        .find(|l| l.starts_with("grade,grade_clear_rgb,all,12,"))
+        .unwrap_or_else(|| panic!("no paired row over all 12 frames: {paired}"));
+    let mae_ratio: f64 = all.split(',').nth(5).unwrap().parse().unwrap();
+    assert!(mae_ratio > 0.5 && mae_ratio < 2.0, "{all}");
     let csv = std::fs::read_to_string(s.path("out/table.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
         Some("method,condition,frames,MAE,AbsRel,SSIM,LPIPS,CD,MHD,GE")
     );
-    for method in ["cfar", "radar_depth", "diffusion", "grade", "rgb_depth"] {
+    for method in [
+        "cfar",
+        "radar_depth",
+        "diffusion",
+        "grade",
+        "grade_clear_rgb",
+        "rgb_depth",
+    ] {
         let all = csv
             .lines()
             .find(|l| l.starts_with(&format!("{method},all,")))
@@ -112,4 +136,27 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
         "{}",
         text(&bad)
     );
+
+    // A misspelt method is refused before anything is scored.
+    let typo = gradeflow(
+        &s,
+        &[
+            "eval",
+            "--graph",
+            graph,
+            "--data",
+            "data",
+            "--out",
+            "out3",
+            "--paired",
+            "grade:grad",
+        ],
+    );
+    assert!(!typo.status.success());
+    assert!(
+        text(&typo).contains("--paired grade:grad: no method `grad` (the graph scores cfar,"),
+        "{}",
+        text(&typo)
+    );
+    assert!(!s.path("out3/frames.jsonl").exists());
 }

@@ -21,6 +21,9 @@ pub mod summary;
 
 use serde::{Deserialize, Serialize};
 
+/// The metrics node's inputs that are not predictions; every other input is a method.
+pub const NOT_METHODS: [&str; 3] = ["depth", "intrinsics", "smoke"];
+
 /// `[fx, fy, cx, cy]` in pixels, the camera's `intrinsics` tensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {

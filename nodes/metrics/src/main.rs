@@ -16,7 +16,6 @@ use std::io::Write;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-const RESERVED: [&str; 3] = ["depth", "intrinsics", "smoke"];
 const LOG_EVERY: Duration = Duration::from_secs(5);
 
 #[derive(Serialize)]
@@ -102,7 +101,7 @@ fn main() -> ExitCode {
             .spec()
             .inputs
             .keys()
-            .filter(|k| !RESERVED.contains(&k.as_str()))
+            .filter(|k| !gradeflow_metrics::NOT_METHODS.contains(&k.as_str()))
             .cloned()
             .collect();
         if methods.is_empty() {

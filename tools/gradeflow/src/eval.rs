@@ -1,6 +1,8 @@
 //! `gradeflow eval`: run an evaluation graph over a held-out split and turn the metrics
 //! node's per-frame results into the paper's tables (Markdown and CSV) and plots (PNG and
-//! SVG): the CDF of each metric per method, and each metric against smoke density.
+//! SVG): the CDF of each metric per method, and each metric against smoke density. With
+//! `--paired A:B` it also compares two methods frame by frame (same frames, same conditions),
+//! which a table of per-method medians over different frames cannot.
 
 use anyhow::{Context, Result, bail};
 use gradeflow_core::graph::{Graph, check};
@@ -36,10 +38,16 @@ pub struct EvalArgs {
     /// Tabulate and plot an earlier run's `frames.jsonl` without running the graph.
     #[arg(long)]
     from_frames: Option<PathBuf>,
+    /// Compare method A with method B on the same frames (`paired.md`, `paired.csv`): per
+    /// condition, the ratio of A's mean to B's for every metric, with a 95 % bootstrap
+    /// interval over frames. Repeatable.
+    #[arg(long, value_name = "A:B")]
+    paired: Vec<String>,
 }
 
 #[derive(Deserialize)]
 struct FrameLine {
+    frame: u64,
     condition: Condition,
     beta: Option<f64>,
     methods: BTreeMap<String, BTreeMap<String, serde_json::Value>>,
@@ -52,6 +60,8 @@ struct Results {
     methods: Vec<String>,
     /// (method, condition, β, [metric values]).
     rows: Vec<(usize, Condition, f64, [Option<f64>; 7])>,
+    /// The frame id of each row.
+    frames: Vec<u64>,
 }
 
 pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
@@ -75,6 +85,17 @@ pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
     std::fs::write(out.join("table.md"), &markdown)?;
     plots(&results, &out)?;
     println!("{markdown}");
+    if !args.paired.is_empty() {
+        let pairs = args
+            .paired
+            .iter()
+            .map(|p| pair_of(&results.methods, p))
+            .collect::<Result<Vec<_>>>()?;
+        let (csv, markdown) = paired_tables(&results, &pairs);
+        std::fs::write(out.join("paired.csv"), &csv)?;
+        std::fs::write(out.join("paired.md"), &markdown)?;
+        println!("{markdown}");
+    }
     println!(
         "{} frames × {} methods; tables and plots in {}",
         results.rows.len() / results.methods.len().max(1),
@@ -99,6 +120,7 @@ fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
         .and_then(|n| n.as_array_mut())
         .with_context(|| format!("{}: no [[node]]", args.graph.display()))?;
     let (mut sources, mut scorers) = (0, 0);
+    let mut methods: Vec<String> = Vec::new();
     let mut split_dir = None;
     for node in nodes.iter_mut().filter_map(|n| n.as_table_mut()) {
         let exec = node
@@ -106,6 +128,18 @@ fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
             .and_then(|e| e.as_str())
             .unwrap_or_default()
             .to_string();
+        if exec == "gradeflow-metrics" {
+            methods = node
+                .get("inputs")
+                .and_then(|i| i.as_table())
+                .map(|i| {
+                    i.keys()
+                        .filter(|k| !gradeflow_metrics::NOT_METHODS.contains(&k.as_str()))
+                        .cloned()
+                        .collect()
+                })
+                .unwrap_or_default();
+        }
         let params = node
             .entry("params")
             .or_insert_with(|| toml::Value::Table(Default::default()))
@@ -127,6 +161,7 @@ fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
             }
             "gradeflow-metrics" => {
                 scorers += 1;
+
                 params.insert("frames".into(), frames_path.display().to_string().into());
                 params.insert(
                     "report".into(),
@@ -143,6 +178,10 @@ fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
             "{}: an evaluation graph needs one gradeflow-metrics node and at most one gradeflow-dataset node, which --data needs (found {scorers} and {sources})",
             args.graph.display()
         );
+    }
+    // A misspelt method fails now, not after the whole split has been scored.
+    for spec in &args.paired {
+        pair_of(&methods, spec).with_context(|| args.graph.display().to_string())?;
     }
     // Written next to the original so its relative paths (models, data) still resolve.
     let dir = args.graph.parent().unwrap_or(Path::new("."));
@@ -228,6 +267,7 @@ fn read_frames(path: &Path) -> Result<Results> {
             };
             let v = METRICS.map(|k| values.get(k).and_then(|v| v.as_f64()));
             r.rows.push((m, f.condition, f.beta.unwrap_or(0.0), v));
+            r.frames.push(f.frame);
         }
     }
     Ok(r)
@@ -308,6 +348,114 @@ fn tables(r: &Results) -> (String, String) {
                     .map(|c| c.1.as_str())
                     .collect::<Vec<_>>()
                     .join(" | ")
+            );
+        }
+    }
+    (csv, md)
+}
+
+/// Indices in `methods` of the two methods of `A:B`.
+fn pair_of(methods: &[String], spec: &str) -> Result<(usize, usize)> {
+    let index = |name: &str| {
+        methods.iter().position(|m| m == name).with_context(|| {
+            format!(
+                "--paired {spec}: no method `{name}` (the graph scores {})",
+                methods.join(", ")
+            )
+        })
+    };
+    match spec.split_once(':') {
+        Some((a, b)) if a != b => Ok((index(a)?, index(b)?)),
+        _ => bail!("--paired {spec}: expected two different methods as A:B"),
+    }
+}
+
+/// Bootstrap resamples behind each interval; the seed is fixed so a table reproduces.
+const BOOTSTRAP: usize = 2000;
+
+/// One row per pair and condition: frames, the ratio of A's mean to B's per metric with its
+/// 95 % bootstrap interval, and the frames on which A's MAE is higher than B's.
+fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> (String, String) {
+    use rand::{Rng, SeedableRng};
+    let mut csv = String::from("a,b,condition,frames,a_mae_higher");
+    for k in METRICS {
+        let _ = write!(csv, ",{k}_ratio,{k}_lo,{k}_hi");
+    }
+    csv.push('\n');
+    let mut md = String::from(
+        "A/B: A's mean over the frames divided by B's, on the same frames; 95 % bootstrap interval (2,000 resamples of frames) in brackets. `MAE higher`: frames on which A's MAE exceeds B's.\n\n",
+    );
+    let _ = writeln!(
+        md,
+        "| A / B | condition | frames | MAE higher | {} |",
+        METRICS.join(" | ")
+    );
+    let _ = writeln!(md, "|---|---|---:|---:|{}", "---:|".repeat(METRICS.len()));
+    for &(a, b) in pairs {
+        let (na, nb) = (&r.methods[a], &r.methods[b]);
+        let of = |m: usize| -> BTreeMap<u64, usize> {
+            (0..r.rows.len())
+                .filter(|&i| r.rows[i].0 == m)
+                .map(|i| (r.frames[i], i))
+                .collect()
+        };
+        let (rows_a, rows_b) = (of(a), of(b));
+        for g in Group::ALL {
+            let both: Vec<(usize, usize)> = rows_a
+                .iter()
+                .filter(|&(_, &i)| g.contains(r.rows[i].1))
+                .filter_map(|(f, &i)| rows_b.get(f).map(|&j| (i, j)))
+                .collect();
+            if both.is_empty() {
+                continue;
+            }
+            let higher = both
+                .iter()
+                .filter(|&&(i, j)| matches!((r.rows[i].3[0], r.rows[j].3[0]), (Some(x), Some(y)) if x > y))
+                .count();
+            let mut cells_csv = Vec::new();
+            let mut cells_md = Vec::new();
+            for k in 0..METRICS.len() {
+                let values: Vec<(f64, f64)> = both
+                    .iter()
+                    .filter_map(|&(i, j)| Some((r.rows[i].3[k]?, r.rows[j].3[k]?)))
+                    .collect();
+                let ratio = |idx: &mut dyn Iterator<Item = usize>| {
+                    let (sa, sb) = idx.fold((0.0, 0.0), |(sa, sb), i| {
+                        (sa + values[i].0, sb + values[i].1)
+                    });
+                    sa / sb
+                };
+                if values.is_empty() {
+                    cells_csv.push("n/a,n/a,n/a".to_string());
+                    cells_md.push("n/a".to_string());
+                    continue;
+                }
+                let point = ratio(&mut (0..values.len()));
+                let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
+                let mut boot: Vec<f64> = (0..BOOTSTRAP)
+                    .map(|_| {
+                        ratio(&mut (0..values.len()).map(|_| rng.random_range(0..values.len())))
+                    })
+                    .collect();
+                boot.sort_by(f64::total_cmp);
+                let (lo, hi) = (boot[BOOTSTRAP / 40], boot[BOOTSTRAP - 1 - BOOTSTRAP / 40]);
+                cells_csv.push(format!("{point:.4},{lo:.4},{hi:.4}"));
+                cells_md.push(format!("{point:.3} [{lo:.3}–{hi:.3}]"));
+            }
+            let _ = writeln!(
+                csv,
+                "{na},{nb},{},{},{higher},{}",
+                g.name(),
+                both.len(),
+                cells_csv.join(",")
+            );
+            let _ = writeln!(
+                md,
+                "| {na} / {nb} | {} | {} | {higher} | {} |",
+                g.name(),
+                both.len(),
+                cells_md.join(" | ")
             );
         }
     }
@@ -598,7 +746,76 @@ where
 
 #[cfg(test)]
 mod tests {
-    use super::decimals;
+    use super::*;
+
+    /// Two methods over frames 0..n; B's MAE is `b(f)` and A's `factor × b(f)`.
+    fn two_methods(n: u64, factor: f64, condition: Condition) -> Results {
+        let mut r = Results {
+            methods: vec!["a".into(), "b".into()],
+            ..Results::default()
+        };
+        // B's rows come in reverse frame order: pairing must go by frame id, not by position.
+        for (m, frames) in [(0, (0..n).collect::<Vec<_>>()), (1, (0..n).rev().collect())] {
+            for f in frames {
+                let b = 0.2 + f as f64 * 0.01;
+                let mae = if m == 0 { factor * b } else { b };
+                r.rows.push((
+                    m,
+                    condition,
+                    0.1,
+                    [Some(mae), None, None, None, None, None, None],
+                ));
+                r.frames.push(f);
+            }
+        }
+        r
+    }
+
+    #[test]
+    fn paired_ratios_go_frame_by_frame() {
+        let r = two_methods(50, 1.1, Condition::Heavy);
+        let (csv, md) = paired_tables(&r, &[pair_of(&r.methods, "a:b").unwrap()]);
+        let heavy = csv.lines().find(|l| l.starts_with("a,b,heavy,")).unwrap();
+        assert!(
+            heavy.starts_with("a,b,heavy,50,50,1.1000,1.1000,1.1000,n/a"),
+            "{heavy}"
+        );
+        assert!(!csv.contains(",clear,"), "no clear frames: {csv}");
+        assert!(
+            md.contains("| a / b | smoke | 50 | 50 | 1.100 [1.100–1.100] |"),
+            "{md}"
+        );
+    }
+
+    #[test]
+    fn paired_interval_covers_noise_and_names_unknown_methods() {
+        let mut r = two_methods(200, 1.0, Condition::Medium);
+        // A is ±10 % of B, alternating: the ratio is near 1 and its interval straddles it.
+        for (i, row) in r.rows.iter_mut().enumerate().filter(|(_, row)| row.0 == 0) {
+            let mae = row.3[0].unwrap();
+            row.3[0] = Some(if i % 2 == 0 { mae * 1.1 } else { mae * 0.9 });
+        }
+        let (csv, _) = paired_tables(&r, &[(0, 1)]);
+        let cells: Vec<f64> = csv
+            .lines()
+            .find(|l| l.starts_with("a,b,medium,"))
+            .unwrap()
+            .split(',')
+            .skip(5)
+            .take(3)
+            .map(|c| c.parse().unwrap())
+            .collect();
+        assert!(
+            cells[1] < 1.0 && cells[2] > 1.0 && cells[2] - cells[1] < 0.1,
+            "{cells:?}"
+        );
+        let e = pair_of(&r.methods, "a:grade").unwrap_err().to_string();
+        assert!(
+            e.contains("no method `grade` (the graph scores a, b)"),
+            "{e}"
+        );
+        assert!(pair_of(&r.methods, "a").is_err() && pair_of(&r.methods, "a:a").is_err());
+    }
 
     #[test]
     fn small_metrics_keep_their_significant_digits() {
