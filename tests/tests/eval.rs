@@ -22,6 +22,13 @@ fn text(out: &Output) -> String {
     )
 }
 
+/// `gradeflow ARGS` fails, saying `reason`.
+fn refused(s: &Scratch, args: &[&str], reason: &str) {
+    let out = gradeflow(s, args);
+    assert!(!out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains(reason), "{}", text(&out));
+}
+
 #[test]
 fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
     let _serial = serial();
@@ -118,27 +125,16 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
 
     // The default graph has no dataset node for --data to point at.
     let default = root.join("graph.toml");
-    let bad = gradeflow(
+    let default = default.to_str().unwrap();
+    refused(
         &s,
         &[
-            "eval",
-            "--graph",
-            default.to_str().unwrap(),
-            "--data",
-            "data",
-            "--out",
-            "out2",
+            "eval", "--graph", default, "--data", "data", "--out", "out2",
         ],
+        "at most one gradeflow-dataset node, which --data needs",
     );
-    assert!(!bad.status.success());
-    assert!(
-        text(&bad).contains("at most one gradeflow-dataset node, which --data needs"),
-        "{}",
-        text(&bad)
-    );
-
     // A misspelt method is refused before anything is scored.
-    let typo = gradeflow(
+    refused(
         &s,
         &[
             "eval",
@@ -151,12 +147,7 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
             "--paired",
             "grade:grad",
         ],
-    );
-    assert!(!typo.status.success());
-    assert!(
-        text(&typo).contains("--paired grade:grad: no method `grad` (the graph scores cfar,"),
-        "{}",
-        text(&typo)
+        "--paired grade:grad: no method `grad` (the graph scores cfar,",
     );
     assert!(!s.path("out3/frames.jsonl").exists());
 }

@@ -298,6 +298,13 @@ fn decimals(x: f64, significant: i32) -> usize {
     (significant - 1 - leading).clamp(3, 9) as usize
 }
 
+/// A Markdown table's header: two text columns, then numbers (the given ones, then METRICS).
+fn markdown_header(md: &mut String, columns: &[&str]) {
+    let _ = writeln!(md, "| {} | {} |", columns.join(" | "), METRICS.join(" | "));
+    let numbers = columns.len() - 2 + METRICS.len();
+    let _ = writeln!(md, "|---|---|{}", "---:|".repeat(numbers));
+}
+
 /// One row per method and condition: the CSV the issue names, and the same as Markdown with
 /// IQRs.
 fn tables(r: &Results) -> (String, String) {
@@ -305,12 +312,7 @@ fn tables(r: &Results) -> (String, String) {
     let mut md = String::from(
         "Median per frame, interquartile range in brackets; n/a: not computed (no LPIPS network configured).\n\n",
     );
-    let _ = writeln!(
-        md,
-        "| method | condition | frames | {} |",
-        METRICS.join(" | ")
-    );
-    let _ = writeln!(md, "|---|---|---:|{}", "---:|".repeat(METRICS.len()));
+    markdown_header(&mut md, &["method", "condition", "frames"]);
     for (m, name) in r.methods.iter().enumerate() {
         for g in Group::ALL {
             let (frames, _) = quartiles(r, m, g, 0);
@@ -385,12 +387,7 @@ fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> (String, String) {
     let mut md = String::from(
         "A/B: A's mean over the frames divided by B's, on the same frames; 95 % bootstrap interval (2,000 resamples of frames) in brackets. `MAE higher`: frames on which A's MAE exceeds B's.\n\n",
     );
-    let _ = writeln!(
-        md,
-        "| A / B | condition | frames | MAE higher | {} |",
-        METRICS.join(" | ")
-    );
-    let _ = writeln!(md, "|---|---|---:|---:|{}", "---:|".repeat(METRICS.len()));
+    markdown_header(&mut md, &["A / B", "condition", "frames", "MAE higher"]);
     for &(a, b) in pairs {
         let (na, nb) = (&r.methods[a], &r.methods[b]);
         let of = |m: usize| -> BTreeMap<u64, usize> {
