@@ -577,7 +577,7 @@ fn ipc_bench_measures_all_three_transports() {
     let json = s.path("bench.json");
     let out = std::process::Command::new(bin("gradeflow"))
         .args([
-            "bench", "ipc", "--sizes", "1K,64K", "--count", "30", "--json",
+            "bench", "ipc", "--sizes", "1K,64K", "--count", "30", "--rounds", "3", "--json",
         ])
         .arg(&json)
         .output()
@@ -598,6 +598,7 @@ fn ipc_bench_measures_all_three_transports() {
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("sdk/raw p50"), "{stdout}");
+    assert!(stdout.contains("in 3 interleaved rounds"), "{stdout}");
 }
 
 #[test]

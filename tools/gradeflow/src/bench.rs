@@ -5,6 +5,10 @@
 //! Every transport does the same work per message: the sender fills the whole payload,
 //! stamps the time and sends; the receiver takes the time as soon as the message is
 //! available to it (for the socket, once every byte has been read: that is its copy).
+//!
+//! The transports take turns: each size runs in `--rounds` rounds, every transport once per
+//! round, and each transport's samples are pooled over the rounds. A shared VM's slow
+//! minutes then fall on all three alike instead of on whichever one happened to run then.
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
@@ -33,9 +37,12 @@ pub struct IpcArgs {
     /// Payload sizes (suffixes K and M are powers of 1024).
     #[arg(long, value_delimiter = ',', default_value = "1K,64K,1M,4M,16M")]
     sizes: Vec<String>,
-    /// Messages timed per size and transport (after warm-up).
+    /// Messages timed per size and transport (after warm-up), over all rounds.
     #[arg(long, default_value_t = 500)]
     count: u64,
+    /// Turns the transports take per size; each turn times count / rounds messages.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
+    rounds: u64,
     #[arg(long, value_enum, default_value_t = Wake::Waitset)]
     wake: Wake,
     /// Transports to run.
@@ -133,18 +140,27 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
     let dir = tempdir()?;
     println!("gradeflow bench ipc — {}", machine());
     println!(
-        "wake-up: {:?}; {} timed messages per size after warm-up\n",
-        args.wake, args.count
+        "wake-up: {:?}; {} timed messages per size and transport after warm-up, in {} interleaved rounds\n",
+        args.wake, args.count, args.rounds
     );
     println!(
         "{:<14} {:>10} {:>9} {:>9} {:>9} {:>11}",
         "transport", "bytes", "p50_us", "p99_us", "max_us", "msgs_per_s"
     );
     let mut records = vec![];
+    let per_round = args.count.div_ceil(args.rounds);
     for &bytes in &sizes {
-        for &t in &args.transports {
-            let r = measure(t, bytes, &args, &dir)
-                .with_context(|| format!("{} at {bytes} bytes", t.name()))?;
+        let mut pooled: Vec<(Vec<u64>, Vec<f64>)> = vec![Default::default(); args.transports.len()];
+        for round in 0..args.rounds {
+            for (i, &t) in args.transports.iter().enumerate() {
+                let result = measure(t, bytes, per_round, round, &args, &dir)
+                    .with_context(|| format!("{} at {bytes} bytes", t.name()))?;
+                pooled[i].0.extend(result.latencies_ns);
+                pooled[i].1.push(result.burst_msgs_per_s);
+            }
+        }
+        for (&t, (lat, bursts)) in args.transports.iter().zip(pooled) {
+            let r = record(t, bytes, lat, bursts)?;
             println!(
                 "{:<14} {:>10} {:>9.1} {:>9.1} {:>9.1} {:>11.0}",
                 r.transport, r.bytes, r.p50_us, r.p99_us, r.max_us, r.msgs_per_s
@@ -180,8 +196,16 @@ fn print_ratios(records: &[Record], bytes: usize) {
     }
 }
 
-fn measure(t: Transport, bytes: usize, args: &IpcArgs, dir: &Path) -> Result<Record> {
-    let tag = format!("{}-{}-{bytes}", std::process::id(), t.name());
+/// One turn of transport `t`: `count` timed messages of `bytes` between two new processes.
+fn measure(
+    t: Transport,
+    bytes: usize,
+    count: u64,
+    round: u64,
+    args: &IpcArgs,
+    dir: &Path,
+) -> Result<PeerResult> {
+    let tag = format!("{}-{}-{bytes}-{round}", std::process::id(), t.name());
     let endpoint = match t {
         Transport::Sdk => {
             let path = dir.join(format!("{tag}.toml"));
@@ -198,12 +222,7 @@ fn measure(t: Transport, bytes: usize, args: &IpcArgs, dir: &Path) -> Result<Rec
         Command::new(std::env::current_exe()?)
             .args(["bench-peer", "--role", role, "--transport"])
             .arg(format!("{t:?}").to_lowercase())
-            .args([
-                "--bytes",
-                &bytes.to_string(),
-                "--count",
-                &args.count.to_string(),
-            ])
+            .args(["--bytes", &bytes.to_string(), "--count", &count.to_string()])
             .args(["--warmup", "20", "--burst", &burst.to_string()])
             .args(["--period-us", &period_us.to_string(), "--wake"])
             .arg(format!("{:?}", args.wake).to_lowercase())
@@ -219,12 +238,16 @@ fn measure(t: Transport, bytes: usize, args: &IpcArgs, dir: &Path) -> Result<Rec
     if !out.status.success() || !tx_status.success() {
         bail!("bench peer failed (rx {}, tx {tx_status})", out.status);
     }
-    let result: PeerResult = serde_json::from_slice(&out.stdout).context("bad peer output")?;
-    let mut lat = result.latencies_ns;
+    serde_json::from_slice(&out.stdout).context("bad peer output")
+}
+
+/// Latency quantiles of the pooled samples; throughput is the median round's burst.
+fn record(t: Transport, bytes: usize, mut lat: Vec<u64>, mut bursts: Vec<f64>) -> Result<Record> {
     if lat.is_empty() {
-        bail!("no messages received");
+        bail!("{} at {bytes} bytes: no messages received", t.name());
     }
     lat.sort_unstable();
+    bursts.sort_by(f64::total_cmp);
     let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
     Ok(Record {
         transport: t.name(),
@@ -232,7 +255,7 @@ fn measure(t: Transport, bytes: usize, args: &IpcArgs, dir: &Path) -> Result<Rec
         p50_us: q(0.50),
         p99_us: q(0.99),
         max_us: *lat.last().expect("non-empty") as f64 / 1e3,
-        msgs_per_s: result.burst_msgs_per_s,
+        msgs_per_s: bursts[bursts.len() / 2],
     })
 }
 
