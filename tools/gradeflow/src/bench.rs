@@ -7,8 +7,9 @@
 //! available to it (for the socket, once every byte has been read: that is its copy).
 //!
 //! The transports take turns: each size runs in `--rounds` rounds, every transport once per
-//! round, and each transport's samples are pooled over the rounds. A shared VM's slow
-//! minutes then fall on all three alike instead of on whichever one happened to run then.
+//! round with new processes, and each transport's samples are pooled over the rounds. On a
+//! small VM where a process pair lands on the vCPUs moves its p50 by up to 2× from one start
+//! to the next; pooled over many starts, neither that nor a slow minute decides a figure.
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
@@ -139,16 +140,18 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
         .collect::<Result<_>>()?;
     let dir = tempdir()?;
     println!("gradeflow bench ipc — {}", machine());
+    let per_round = args.count.div_ceil(args.rounds);
     println!(
         "wake-up: {:?}; {} timed messages per size and transport after warm-up, in {} interleaved rounds\n",
-        args.wake, args.count, args.rounds
+        args.wake,
+        per_round * args.rounds,
+        args.rounds
     );
     println!(
         "{:<14} {:>10} {:>9} {:>9} {:>9} {:>11}",
         "transport", "bytes", "p50_us", "p99_us", "max_us", "msgs_per_s"
     );
     let mut records = vec![];
-    let per_round = args.count.div_ceil(args.rounds);
     for &bytes in &sizes {
         let mut pooled: Vec<(Vec<u64>, Vec<f64>)> = vec![Default::default(); args.transports.len()];
         for round in 0..args.rounds {
