@@ -58,10 +58,19 @@ struct FrameLine {
 struct Results {
     /// Methods in the order the metrics node lists them.
     methods: Vec<String>,
-    /// (method, condition, β, [metric values]).
-    rows: Vec<(usize, Condition, f64, [Option<f64>; 7])>,
-    /// The frame id of each row.
-    frames: Vec<u64>,
+    rows: Vec<Row>,
+}
+
+/// One method's metrics on one frame.
+struct Row {
+    /// Index in [`Results::methods`].
+    method: usize,
+    frame: u64,
+    condition: Condition,
+    /// Mean smoke extinction along the view (1/m).
+    beta: f64,
+    /// Indexed like [`METRICS`].
+    values: [Option<f64>; 7],
 }
 
 pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
@@ -265,9 +274,13 @@ fn read_frames(path: &Path) -> Result<Results> {
                     r.methods.len() - 1
                 }
             };
-            let v = METRICS.map(|k| values.get(k).and_then(|v| v.as_f64()));
-            r.rows.push((m, f.condition, f.beta.unwrap_or(0.0), v));
-            r.frames.push(f.frame);
+            r.rows.push(Row {
+                method: m,
+                frame: f.frame,
+                condition: f.condition,
+                beta: f.beta.unwrap_or(0.0),
+                values: METRICS.map(|k| values.get(k).and_then(|v| v.as_f64())),
+            });
         }
     }
     Ok(r)
@@ -282,9 +295,9 @@ fn quartiles(
     let rows: Vec<_> = r
         .rows
         .iter()
-        .filter(|(m, c, _, _)| *m == method && group.contains(*c))
+        .filter(|row| row.method == method && group.contains(row.condition))
         .collect();
-    let values: Vec<f64> = rows.iter().filter_map(|row| row.3[metric]).collect();
+    let values: Vec<f64> = rows.iter().filter_map(|row| row.values[metric]).collect();
     (rows.len(), Quartiles::of(&values))
 }
 
@@ -392,15 +405,15 @@ fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> (String, String) {
         let (na, nb) = (&r.methods[a], &r.methods[b]);
         let of = |m: usize| -> BTreeMap<u64, usize> {
             (0..r.rows.len())
-                .filter(|&i| r.rows[i].0 == m)
-                .map(|i| (r.frames[i], i))
+                .filter(|&i| r.rows[i].method == m)
+                .map(|i| (r.rows[i].frame, i))
                 .collect()
         };
         let (rows_a, rows_b) = (of(a), of(b));
         for g in Group::ALL {
             let both: Vec<(usize, usize)> = rows_a
                 .iter()
-                .filter(|&(_, &i)| g.contains(r.rows[i].1))
+                .filter(|&(_, &i)| g.contains(r.rows[i].condition))
                 .filter_map(|(f, &i)| rows_b.get(f).map(|&j| (i, j)))
                 .collect();
             if both.is_empty() {
@@ -408,14 +421,14 @@ fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> (String, String) {
             }
             let higher = both
                 .iter()
-                .filter(|&&(i, j)| matches!((r.rows[i].3[0], r.rows[j].3[0]), (Some(x), Some(y)) if x > y))
+                .filter(|&&(i, j)| matches!((r.rows[i].values[0], r.rows[j].values[0]), (Some(x), Some(y)) if x > y))
                 .count();
             let mut cells_csv = Vec::new();
             let mut cells_md = Vec::new();
             for k in 0..METRICS.len() {
                 let values: Vec<(f64, f64)> = both
                     .iter()
-                    .filter_map(|&(i, j)| Some((r.rows[i].3[k]?, r.rows[j].3[k]?)))
+                    .filter_map(|&(i, j)| Some((r.rows[i].values[k]?, r.rows[j].values[k]?)))
                     .collect();
                 let ratio = |idx: &mut dyn Iterator<Item = usize>| {
                     let (sa, sb) = idx.fold((0.0, 0.0), |(sa, sb), i| {
@@ -551,8 +564,8 @@ where
             let mut v: Vec<f64> = r
                 .rows
                 .iter()
-                .filter(|row| row.0 == m)
-                .filter_map(|row| row.3[k])
+                .filter(|row| row.method == m)
+                .filter_map(|row| row.values[k])
                 .collect();
             v.sort_by(f64::total_cmp);
             v
@@ -669,8 +682,8 @@ where
                 let v: Vec<f64> = r
                     .rows
                     .iter()
-                    .filter(|row| row.0 == m && bin(row.2) == b)
-                    .filter_map(|row| row.3[k])
+                    .filter(|row| row.method == m && bin(row.beta) == b)
+                    .filter_map(|row| row.values[k])
                     .collect();
                 Quartiles::of(&v)
             })
@@ -756,13 +769,13 @@ mod tests {
             for f in frames {
                 let b = 0.2 + f as f64 * 0.01;
                 let mae = if m == 0 { factor * b } else { b };
-                r.rows.push((
-                    m,
+                r.rows.push(Row {
+                    method: m,
+                    frame: f,
                     condition,
-                    0.1,
-                    [Some(mae), None, None, None, None, None, None],
-                ));
-                r.frames.push(f);
+                    beta: 0.1,
+                    values: [Some(mae), None, None, None, None, None, None],
+                });
             }
         }
         r
@@ -788,9 +801,14 @@ mod tests {
     fn paired_interval_covers_noise_and_names_unknown_methods() {
         let mut r = two_methods(200, 1.0, Condition::Medium);
         // A is ±10 % of B, alternating: the ratio is near 1 and its interval straddles it.
-        for (i, row) in r.rows.iter_mut().enumerate().filter(|(_, row)| row.0 == 0) {
-            let mae = row.3[0].unwrap();
-            row.3[0] = Some(if i % 2 == 0 { mae * 1.1 } else { mae * 0.9 });
+        for (i, row) in r
+            .rows
+            .iter_mut()
+            .enumerate()
+            .filter(|(_, row)| row.method == 0)
+        {
+            let mae = row.values[0].unwrap();
+            row.values[0] = Some(if i % 2 == 0 { mae * 1.1 } else { mae * 0.9 });
         }
         let (csv, _) = paired_tables(&r, &[(0, 1)]);
         let cells: Vec<f64> = csv
