@@ -6,10 +6,12 @@
 //! - [`transport`]: iceoryx2 services derived from the graph.
 //! - [`node`]: the SDK node authors write against.
 //! - [`supervisor`]: starts, watches and restarts node processes.
+//! - [`counters`]: exact per-port frame accounting that survives a node's death.
 //! - [`wire`]: the tensor message as bytes, for recordings and links between hosts.
 
 pub mod align;
 pub mod contract;
+pub mod counters;
 pub mod error;
 pub mod graph;
 pub mod logging;

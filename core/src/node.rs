@@ -27,8 +27,9 @@
 //! A node is started by the supervisor, or by hand for debugging:
 //! `my-node --graph graph.toml --node scale`.
 
-use crate::align::{Aligned, Aligner, Drops};
+use crate::align::{Aligned, Aligner, Drops, InputPolicy};
 use crate::contract::Contract;
+use crate::counters::{Counters, InputCount, OutputCount};
 use crate::error::{Error, Result};
 use crate::graph::{
     Dim, Graph, InputTable, NodeSpec, OutputSpec, Overflow, WakeMode, check, split_port,
@@ -59,6 +60,10 @@ pub mod env {
     pub const SUPERVISED: &str = "GRADEFLOW_SUPERVISED";
     /// The host of a multi-host graph this node runs on.
     pub const HOST: &str = "GRADEFLOW_HOST";
+    /// The node's frame accounting file ([`crate::counters`]).
+    pub const COUNTERS: &str = "GRADEFLOW_COUNTERS";
+    /// The graph's delivery profile the run applies ([`crate::graph::Graph::with_profile`]).
+    pub const PROFILE: &str = "GRADEFLOW_PROFILE";
 }
 
 const STATS_INTERVAL: Duration = Duration::from_millis(200);
@@ -116,6 +121,7 @@ struct Shared {
     stats_pub: Publisher<Ipc, NodeStats, ()>,
     last_stats: RefCell<Instant>,
     backpressure_drops: Arc<AtomicU64>,
+    counters: Arc<Counters>,
 }
 
 impl Shared {
@@ -131,10 +137,20 @@ impl Shared {
         }
     }
 
-    fn add_drops(&self, d: Drops) {
+    /// Count what alignment discarded, per input (`ports[i]` is input i's counter block).
+    fn add_drops(&self, per_input: &[Drops], ports: &[InputPort]) {
         let mut s = self.stats.borrow_mut();
-        s.dropped_stale += d.stale;
-        s.dropped_unmatched += d.unmatched;
+        for (d, port) in per_input.iter().zip(ports) {
+            s.dropped_stale += d.stale;
+            s.dropped_unmatched += d.unmatched;
+            s.dropped_expired += d.expired;
+            self.counters
+                .add_input(port.counter, InputCount::Stale, d.stale);
+            self.counters
+                .add_input(port.counter, InputCount::Unmatched, d.unmatched);
+            self.counters
+                .add_input(port.counter, InputCount::Expired, d.expired);
+        }
     }
 
     fn maybe_publish(&self) {
@@ -196,7 +212,7 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
         Ok(ctx) => ctx,
         Err(e) => {
             tracing::error!("{e}");
-            return ExitCode::from(2);
+            return exit_code(&e);
         }
     };
     let result = body(&mut ctx);
@@ -209,8 +225,18 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
             tracing::error!("{e}");
             ctx.shared.publish();
             std::thread::sleep(STATS_LINGER);
-            ExitCode::FAILURE
+            exit_code(&e)
         }
+    }
+}
+
+/// [`EXIT_CONFIG`](crate::error::EXIT_CONFIG) for configuration errors, which the
+/// supervisor never restarts; 1 for everything else.
+fn exit_code(e: &Error) -> ExitCode {
+    if e.is_configuration() {
+        ExitCode::from(crate::error::EXIT_CONFIG)
+    } else {
+        ExitCode::FAILURE
     }
 }
 
@@ -240,9 +266,11 @@ impl NodeContext {
         })?;
         let epoch = parse_env(env::EPOCH)?.unwrap_or(0);
         let frame_limit = parse_env(env::MAX_FRAMES)?;
-        let graph = Graph::load(graph_path)?
-            .view_for(host.as_deref())
-            .map_err(Error::Usage)?;
+        let mut graph = Graph::load(graph_path)?;
+        if let Ok(profile) = std::env::var(env::PROFILE) {
+            graph = graph.with_profile(&profile).map_err(Error::Usage)?;
+        }
+        let graph = graph.view_for(host.as_deref()).map_err(Error::Usage)?;
         NodeContext::new(graph, &node_id, contract, epoch, frame_limit, rest)
     }
 
@@ -285,6 +313,12 @@ impl NodeContext {
             epoch,
             ..NodeStats::default()
         };
+        let spec = graph.nodes().nth(index).expect("index found");
+        let (inputs, outputs) = (spec.inputs.len(), spec.outputs.len());
+        let counters = match std::env::var_os(env::COUNTERS) {
+            Some(path) => Counters::open(std::path::Path::new(&path), inputs, outputs)?,
+            None => Counters::in_memory(inputs, outputs),
+        };
         let shared = Rc::new(Shared {
             stats: RefCell::new(stats),
             latency: RefCell::new(Latency::default()),
@@ -292,6 +326,7 @@ impl NodeContext {
             stats_pub,
             last_stats: RefCell::new(Instant::now()),
             backpressure_drops: Arc::new(AtomicU64::new(0)),
+            counters: Arc::new(counters),
         });
         shared.publish();
         Ok(NodeContext {
@@ -412,17 +447,59 @@ impl NodeContext {
 
     /// A pacer for sources: yields frame ids at `rate_hz` (0 = as fast as consumers take
     /// them) until stopped or the supervisor's frame limit is reached.
+    ///
+    /// A restarted source resumes its frame ids after the last frame its predecessor sent,
+    /// so consumers pair its frames with its partner sources' again. With a lossless
+    /// consumer it goes on from there: back-pressure held its partners back while it was
+    /// down, at about the same frame. With only latest-only consumers nothing held them, so
+    /// it skips the slots that passed while it was down and keeps the ids its partners give
+    /// the same instants.
     pub fn pacer(&self, rate_hz: f64) -> Pacer {
         let period = if rate_hz > 0.0 {
             Duration::from_secs_f64(1.0 / rate_hz)
         } else {
             Duration::ZERO
         };
+        let free_running = !period.is_zero() && !self.has_lossless_consumer();
+        let frame = match self.resume_point() {
+            Some((next, last_acq_ns)) if free_running => {
+                let down = now_ns().saturating_sub(last_acq_ns) as f64;
+                let slots = (down / period.as_nanos() as f64).round() as u64;
+                next - 1 + slots.max(1)
+            }
+            Some((next, _)) => next,
+            None => 0,
+        };
         Pacer {
             period,
             next: Instant::now(),
-            frame: 0,
+            frame,
         }
+    }
+
+    /// Whether any consumer of this node's outputs is lossless (back-pressure).
+    fn has_lossless_consumer(&self) -> bool {
+        self.spec().outputs.keys().any(|out| {
+            self.graph
+                .consumers(self.id(), out)
+                .iter()
+                .any(|c| c.spec.overflow == Overflow::Block)
+        })
+    }
+
+    /// `(next frame id, acquisition time of the last frame)` that an earlier incarnation of
+    /// this node sent, from the run's counters; `None` on a first start.
+    fn resume_point(&self) -> Option<(u64, u64)> {
+        let snapshot = self.shared.counters.snapshot();
+        (0..snapshot.outputs.len())
+            .map(|o| {
+                (
+                    snapshot.output(o, OutputCount::NextFrameId),
+                    snapshot.output(o, OutputCount::LastAcqNs),
+                )
+            })
+            .max()
+            .filter(|(next, _)| *next > 0)
     }
 
     /// The next source frame from `pacer`, or `None` when the node should stop.
@@ -443,7 +520,7 @@ impl NodeContext {
 
     /// A clock for replaying records stamped `times` (seconds) at `speed` × the recorded
     /// rate (0: as fast as consumers take them), optionally looping with `period` between
-    /// passes.
+    /// passes. A restarted replay resumes after the last record its predecessor sent.
     pub fn replay_clock(
         &self,
         times: Vec<f64>,
@@ -451,7 +528,7 @@ impl NodeContext {
         speed: f64,
         looping: bool,
     ) -> ReplayClock {
-        ReplayClock {
+        let mut clock = ReplayClock {
             times,
             period,
             speed,
@@ -460,7 +537,28 @@ impl NodeContext {
             pass_offset: 0.0,
             index: 0,
             frame: 0,
+        };
+        if let Some((next, _)) = self.resume_point()
+            && !clock.times.is_empty()
+        {
+            let len = clock.times.len() as u64;
+            let (pass, index) = if looping {
+                (next / len, next % len)
+            } else {
+                (0, next.min(len))
+            };
+            clock.frame = next;
+            clock.index = index as usize;
+            let span = clock.times[clock.times.len() - 1] - clock.times[0] + period;
+            clock.pass_offset = pass as f64 * span;
+            if speed > 0.0 && clock.index < clock.times.len() {
+                // The resumed record is due now.
+                let at = clock.pass_offset + clock.times[clock.index] - clock.times[0];
+                let offset = Duration::from_secs_f64(at.max(0.0) / speed);
+                clock.started = Instant::now().checked_sub(offset).unwrap_or(clock.started);
+            }
         }
+        clock
     }
 
     /// The next record to replay, `(frame id, index into the recording)`, when it is due;
@@ -548,10 +646,19 @@ impl NodeContext {
             });
         }
         let config = EdgeConfig::for_output(&self.graph, &node, name)?;
+        // This node's own outputs are accounted for in its counters (a link's republished
+        // remote outputs are the remote producer's).
+        let counter = (node == self.id())
+            .then(|| self.spec().outputs.keys().position(|k| k == name))
+            .flatten();
         let drops = self.shared.backpressure_drops.clone();
+        let counters = self.shared.counters.clone();
         let port = ProducerPort::open(&self.iox, config, move || {
             if stop_requested() {
                 drops.fetch_add(1, Ordering::Relaxed);
+                if let Some(c) = counter {
+                    counters.add_output(c, OutputCount::Backpressure, 1);
+                }
                 return false;
             }
             // Blocked on a full lossless consumer: yield the core instead of spinning.
@@ -570,6 +677,7 @@ impl NodeContext {
             port,
             epoch: self.epoch,
             index,
+            counter,
             seq: RefCell::new(0),
             connected: RefCell::new(false),
             finished: RefCell::new(false),
@@ -595,7 +703,7 @@ impl NodeContext {
         let spec = self.spec();
         let mut ports = vec![];
         let mut listeners = vec![];
-        for (name, input) in &spec.inputs {
+        for (counter, (name, input)) in spec.inputs.iter().enumerate() {
             let table = &input.get_ref().0;
             let Some((src, out)) = table.from.as_ref().and_then(|f| split_port(f.get_ref())) else {
                 continue;
@@ -630,6 +738,7 @@ impl NodeContext {
                 upstream,
                 subscriber,
                 ack,
+                counter,
                 last: None,
                 rejected_logged: false,
             });
@@ -641,17 +750,16 @@ impl NodeContext {
             )));
         }
         let align = spec.align();
-        let latest = ports
+        let policies = ports
             .iter()
-            .map(|p| p.table.overflow == Overflow::Latest)
-            .collect();
-        let required = ports
-            .iter()
-            .map(|p| {
-                self.contract
+            .map(|p| InputPolicy {
+                latest: p.table.overflow == Overflow::Latest,
+                required: self
+                    .contract
                     .inputs
                     .iter()
-                    .any(|c| c.name == p.name && c.required)
+                    .any(|c| c.name == p.name && c.required),
+                max_age: p.table.max_age_ms.map(Duration::from_millis),
             })
             .collect();
         // Keep one borrowed sample in reserve for the set being processed.
@@ -676,12 +784,11 @@ impl NodeContext {
             Aligner::unaligned(ports.len(), capacity)
         } else {
             Aligner::new(
-                latest,
+                policies,
                 capacity,
                 Duration::from_millis(align.timeout_ms),
                 align.policy,
             )
-            .with_required(required)
         };
         Ok(Inputs {
             aligner,
@@ -749,6 +856,8 @@ struct OutputInner {
     port: ProducerPort,
     epoch: u32,
     index: usize,
+    /// This output's block in the node's counters.
+    counter: Option<usize>,
     seq: RefCell<u64>,
     connected: RefCell<bool>,
     finished: RefCell<bool>,
@@ -794,6 +903,12 @@ impl Output {
         header.flags = meta.flags;
         self.send(header, bytes, fill)?;
         o.shared.out_counts.borrow_mut()[o.index] += 1;
+        if let Some(c) = o.counter {
+            let counters = &o.shared.counters;
+            counters.add_output(c, OutputCount::Published, 1);
+            counters.set_output(c, OutputCount::NextFrameId, meta.frame_id + 1);
+            counters.set_output(c, OutputCount::LastAcqNs, meta.acq_time_ns);
+        }
         let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
         o.shared.record_frame(latency);
         o.shared.maybe_publish();
@@ -994,6 +1109,8 @@ struct InputPort {
     subscriber: transport::TensorSubscriber,
     /// How this input answers its producer (hello, end-of-stream), and its consumer index.
     ack: Option<(iceoryx2::port::notifier::Notifier<Ipc>, usize)>,
+    /// This input's block in the node's counters.
+    counter: usize,
     /// (epoch, seq) of the last sample, to count samples lost in the ring.
     last: Option<(u32, u64)>,
     rejected_logged: bool,
@@ -1069,8 +1186,9 @@ impl Inputs {
                 return Ok(None);
             }
             self.drain()?;
-            let (set, drops) = self.aligner.next(Instant::now());
-            self.shared.add_drops(drops);
+            let set = self.aligner.next(Instant::now());
+            self.shared
+                .add_drops(&self.aligner.take_drops(), &self.ports);
             if let Some(set) = set {
                 return Ok(Some(InputEvent::Set(self.deliver(set))));
             }
@@ -1107,6 +1225,13 @@ impl Inputs {
             meta.acq_time_ns = 0;
         }
         self.shared.stats.borrow_mut().frames_in += 1;
+        for (port, item) in self.ports.iter().zip(&set.items) {
+            if item.is_some() {
+                self.shared
+                    .counters
+                    .add_input(port.counter, InputCount::Delivered, 1);
+            }
+        }
         if self.sink {
             // A sink's latency is acquisition to receipt.
             let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
@@ -1122,6 +1247,7 @@ impl Inputs {
     /// Move what the subscribers hold into the aligner, checking every header.
     fn drain(&mut self) -> Result<()> {
         let now = Instant::now();
+        let now_ns = now_ns();
         for (i, port) in self.ports.iter_mut().enumerate() {
             let lossless = port.table.overflow == Overflow::Block;
             // A lossless input leaves samples in iceoryx2's queue (back-pressure) when full.
@@ -1146,6 +1272,8 @@ impl Inputs {
                     _ => 0,
                 };
                 self.shared.stats.borrow_mut().dropped_overflow += lost;
+                let counters = &self.shared.counters;
+                counters.add_input(port.counter, InputCount::Overflow, lost);
                 port.last = Some((h.epoch, h.seq));
                 if h.is_end_of_stream() {
                     self.aligner.end(i);
@@ -1160,14 +1288,18 @@ impl Inputs {
                     }
                     continue;
                 }
+                counters.add_input(port.counter, InputCount::Received, 1);
                 match validate(&port.upstream, &sample) {
                     Ok(bytes) => {
-                        let drops =
-                            self.aligner
-                                .push(i, h.frame_id, Received { sample, bytes }, now);
-                        self.shared.add_drops(drops);
+                        let age = match h.acq_time_ns {
+                            0 => Duration::ZERO, // no acquisition time, no age
+                            t => Duration::from_nanos(now_ns.saturating_sub(t)),
+                        };
+                        let item = Received { sample, bytes };
+                        self.aligner.push(i, h.frame_id, item, age, now);
                     }
                     Err(why) => {
+                        counters.add_input(port.counter, InputCount::Malformed, 1);
                         self.shared.stats.borrow_mut().dropped_malformed += 1;
                         if !port.rejected_logged {
                             port.rejected_logged = true;

@@ -5,7 +5,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Cumulative counters of one node incarnation, published a few times a second and at exit.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("gradeflow.NodeStats.v1")]
+#[type_name("gradeflow.NodeStats.v2")]
 pub struct NodeStats {
     pub pid: u32,
     pub epoch: u32,
@@ -25,6 +25,8 @@ pub struct NodeStats {
     pub dropped_malformed: u64,
     /// Lost between hosts: sequence gaps on a Zenoh link, or frames no remote host took.
     pub dropped_remote: u64,
+    /// Older than an input's age bound (`max_age_ms`) before it could be delivered.
+    pub dropped_expired: u64,
     /// Acquisition-to-publish latency of this node's outputs (for sinks: to receive).
     pub latency_p50_ns: u64,
     pub latency_p99_ns: u64,
@@ -45,6 +47,7 @@ impl NodeStats {
             + self.dropped_backpressure
             + self.dropped_malformed
             + self.dropped_remote
+            + self.dropped_expired
     }
 
     /// Frames this node handled: published, or received for a sink.

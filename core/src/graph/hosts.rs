@@ -191,6 +191,7 @@ impl Graph {
                         required: false,
                         dtype: None,
                         shape: None,
+                        max_age_ms: None,
                     };
                     (port.clone(), synthetic(InputSpec(table)))
                 })
@@ -244,6 +245,7 @@ impl Graph {
             spec,
             warnings: self.warnings.clone(),
             host: Some(host.to_string()),
+            profile: self.profile.clone(),
         }
     }
 }

@@ -17,6 +17,25 @@ pub struct GraphSpec {
     pub hosts: BTreeMap<String, Spanned<HostSpec>>,
     #[serde(default)]
     pub node: Vec<Spanned<NodeSpec>>,
+    /// Named delivery profiles (`gradeflow run --profile NAME`), like ROS 2's QoS presets.
+    #[serde(default)]
+    pub profile: BTreeMap<String, Spanned<ProfileSpec>>,
+}
+
+/// How every input of the graph delivers under a profile: each key given here replaces
+/// that key of every input. A graph stays lossless for evaluation and gets, for example, a
+/// `live` profile for deployment whose inputs drop what is too old to be worth computing.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileSpec {
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub queue: Option<usize>,
+    #[serde(default)]
+    pub overflow: Option<Overflow>,
+    #[serde(default)]
+    pub max_age_ms: Option<u64>,
 }
 
 /// One machine of a multi-host graph. Edges between hosts travel over Zenoh; edges within
@@ -145,6 +164,10 @@ pub struct InputTable {
     /// Expected shape; symbolic dims match any extent, consistently within the node.
     #[serde(default)]
     pub shape: Option<Vec<Dim>>,
+    /// Frames acquired longer ago than this are dropped (and counted as expired) instead
+    /// of delivered: a live graph's bound on how old a result may be built from.
+    #[serde(default)]
+    pub max_age_ms: Option<u64>,
 }
 
 pub fn default_queue() -> usize {
@@ -172,6 +195,7 @@ impl<'de> Deserialize<'de> for InputSpec {
                     required: true,
                     dtype: None,
                     shape: None,
+                    max_age_ms: None,
                 }))
             }
             fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<InputSpec, A::Error> {
@@ -271,8 +295,13 @@ pub enum RestartPolicy {
 pub struct RestartSpec {
     #[serde(default)]
     pub policy: RestartPolicy,
+    /// Restarts allowed within any `restart_window_s` (systemd's StartLimitBurst): a node
+    /// that crashes now and then runs on, a crash loop fails the graph.
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
+    /// The window `max_restarts` counts in (systemd's StartLimitIntervalSec).
+    #[serde(default = "default_restart_window_s")]
+    pub restart_window_s: u64,
     /// First delay before a restart; doubles with every consecutive restart.
     #[serde(default = "default_backoff_ms")]
     pub backoff_ms: u64,
@@ -282,6 +311,9 @@ pub struct RestartSpec {
 
 fn default_max_restarts() -> u32 {
     5
+}
+fn default_restart_window_s() -> u64 {
+    60
 }
 fn default_backoff_ms() -> u64 {
     100
@@ -295,6 +327,7 @@ impl Default for RestartSpec {
         RestartSpec {
             policy: RestartPolicy::default(),
             max_restarts: default_max_restarts(),
+            restart_window_s: default_restart_window_s(),
             backoff_ms: default_backoff_ms(),
             max_backoff_ms: default_max_backoff_ms(),
         }

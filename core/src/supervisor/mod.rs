@@ -5,7 +5,8 @@
 pub mod process;
 pub mod summary;
 
-use crate::error::{Error, Result};
+use crate::counters::Counters;
+use crate::error::{EXIT_CONFIG, Error, Result};
 use crate::graph::{Graph, RestartPolicy, check, split_port};
 use crate::node::{self, stop_requested};
 use crate::stats::NodeStats;
@@ -14,11 +15,13 @@ use iceoryx2::node::NodeView;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use process::{ExitStatus, Reaped};
+use std::collections::VecDeque;
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-pub use summary::{NodeSummary, Summary};
+pub use summary::{EdgeSummary, NodeSummary, Summary};
 
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -79,8 +82,20 @@ struct Proc {
     state: State,
     epoch: u32,
     restarts: u32,
+    /// When the restarts within the current `restart_window_s` happened.
+    recent_restarts: VecDeque<Instant>,
     consecutive_failures: u32,
     started: Instant,
+    /// The node's frame accounting file, for the whole run ([`crate::counters`]).
+    counters: PathBuf,
+    /// (inputs, outputs) the counters are laid out for.
+    ports: (usize, usize),
+    /// Per input: frames the node had taken in but not settled when an incarnation died.
+    lost_in_crash: Vec<u64>,
+    /// The last error line the node logged, for the failure message.
+    last_error: Arc<Mutex<Option<String>>>,
+    /// Error lines already shown, so a node restarted into the same error says it once.
+    shown_errors: Arc<Mutex<std::collections::HashSet<String>>>,
     stats_sub: Subscriber<Ipc, NodeStats, ()>,
     /// Latest statistics of the current incarnation.
     stats: NodeStats,
@@ -106,6 +121,9 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     for n in start_order(graph).into_iter().filter(|n| !n.remote) {
         let id = n.id.get_ref().clone();
         let exe = check::resolve_exec(graph, n.exec.get_ref()).map_err(Error::Usage)?;
+        let ports = (n.inputs.len(), n.outputs.len());
+        let counters = counters_path(&namespace, &id);
+        Counters::create(&counters, ports.0, ports.1)?;
         let stats_sub = transport::open_stats_service(&iox, &namespace, &id)?
             .subscriber_builder()
             .create()
@@ -118,8 +136,14 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
             state: State::Stopped,
             epoch: 0,
             restarts: 0,
+            recent_restarts: VecDeque::new(),
             consecutive_failures: 0,
             started: Instant::now(),
+            counters,
+            ports,
+            lost_in_crash: vec![0; ports.0],
+            last_error: Arc::default(),
+            shown_errors: Arc::default(),
             stats_sub,
             stats: NodeStats::default(),
             carried: summary::Carried::default(),
@@ -142,6 +166,9 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     let outcome = sup.supervise();
     sup.shutdown();
     let summary = sup.summary(&outcome);
+    for p in &sup.procs {
+        let _ = std::fs::remove_file(&p.counters);
+    }
     Ok((outcome, summary))
 }
 
@@ -166,9 +193,13 @@ impl Supervisor<'_> {
             .env(node::env::GRAPH, &self.graph_path)
             .env(node::env::NODE, &p.id)
             .env(node::env::EPOCH, p.epoch.to_string())
+            .env(node::env::COUNTERS, &p.counters)
             .env(node::env::SUPERVISED, "1");
         if let Some(h) = self.graph.host() {
             cmd.env(node::env::HOST, h);
+        }
+        if let Some(profile) = &self.graph.profile {
+            cmd.env(node::env::PROFILE, profile);
         }
         for (k, v) in &spec.env {
             cmd.env(k, v.get_ref());
@@ -200,8 +231,17 @@ impl Supervisor<'_> {
         .flatten()
         {
             let id = p.id.clone();
+            let (last_error, shown) = (p.last_error.clone(), p.shown_errors.clone());
             std::thread::spawn(move || {
                 for line in BufReader::new(stream).lines().map_while(|l| l.ok()) {
+                    if let Some(message) = line.trim_start().strip_prefix("ERROR ") {
+                        let message = message.trim().to_string();
+                        *last_error.lock().expect("not poisoned") = Some(message.clone());
+                        // An incarnation restarted into the error its predecessor gave.
+                        if !shown.lock().expect("not poisoned").insert(message) {
+                            continue;
+                        }
+                    }
                     eprintln!("{id:>12} | {line}");
                 }
             });
@@ -298,10 +338,12 @@ impl Supervisor<'_> {
                     let p = &mut self.procs[i];
                     p.epoch += 1;
                     p.restarts += 1;
+                    p.recent_restarts.push_back(now);
                     tracing::warn!(
-                        "restarting {} (restart {} of {})",
+                        "restarting {} (restart {} within {} s; at most {})",
                         p.id,
-                        p.restarts,
+                        p.recent_restarts.len(),
+                        p.policy.restart_window_s,
                         p.policy.max_restarts
                     );
                     if let Err(e) = self.spawn(i) {
@@ -321,13 +363,18 @@ impl Supervisor<'_> {
         let draining = self.opts.max_frames.is_some();
         let p = &mut self.procs[i];
         p.carried.add_process(&reaped);
+        p.settle_crash();
         let ok = reaped.status.success();
+        let configuration = reaped.status == ExitStatus::Code(i32::from(EXIT_CONFIG));
         let wants_restart = match p.policy.policy {
+            _ if configuration => false,
             RestartPolicy::Never => false,
             RestartPolicy::OnFailure => !ok,
             // A node that finished its stream is not restarted, even under `always`.
             RestartPolicy::Always => !(ok && (draining || p.stats.finished == 1)),
         };
+        let error = p.last_error.lock().expect("not poisoned").take();
+        let because = error.map(|e| format!(": {e}")).unwrap_or_default();
         if !wants_restart {
             if ok {
                 tracing::info!("{} finished", p.id);
@@ -335,18 +382,36 @@ impl Supervisor<'_> {
                 return None;
             }
             p.state = State::Failed;
+            let reason = if configuration {
+                format!("configuration error, not restarted{because}")
+            } else {
+                format!(
+                    "{} (restart policy {:?}){because}",
+                    reaped.status, p.policy.policy
+                )
+            };
             return Some(Outcome::Failed {
                 node: p.id.clone(),
-                reason: format!("{} (restart policy {:?})", reaped.status, p.policy.policy),
+                reason,
             });
         }
-        if p.restarts >= p.policy.max_restarts {
+        let window = Duration::from_secs(p.policy.restart_window_s);
+        while p
+            .recent_restarts
+            .front()
+            .is_some_and(|t| t.elapsed() > window)
+        {
+            p.recent_restarts.pop_front();
+        }
+        if p.recent_restarts.len() as u32 >= p.policy.max_restarts {
             p.state = State::Failed;
             return Some(Outcome::Failed {
                 node: p.id.clone(),
                 reason: format!(
-                    "{} after {} restarts (max_restarts reached)",
-                    reaped.status, p.restarts
+                    "{} after {} restarts within {} s (max_restarts reached){because}",
+                    reaped.status,
+                    p.recent_restarts.len(),
+                    p.policy.restart_window_s
                 ),
             });
         }
@@ -475,8 +540,76 @@ impl Supervisor<'_> {
                 NodeSummary::new(&p.carried, &p.stats, p.restarts),
             );
         }
+        s.edges = self.edges();
         s
     }
+
+    /// The accounting of every edge whose two ends this supervisor ran.
+    fn edges(&self) -> Vec<EdgeSummary> {
+        let snapshot = |p: &Proc| Counters::read(&p.counters, p.ports.0, p.ports.1).ok();
+        let mut edges = vec![];
+        for consumer in &self.procs {
+            let spec = self.graph.node(&consumer.id).expect("node exists");
+            let Some(theirs) = snapshot(consumer) else {
+                continue;
+            };
+            for (input, (name, table)) in spec.inputs.iter().enumerate() {
+                let Some((src, out)) = table
+                    .get_ref()
+                    .0
+                    .from
+                    .as_ref()
+                    .and_then(|f| split_port(f.get_ref()))
+                else {
+                    continue;
+                };
+                let Some(producer) = self.procs.iter().find(|p| p.id == src) else {
+                    continue;
+                };
+                let out_index = self
+                    .graph
+                    .node(src)
+                    .and_then(|n| n.outputs.keys().position(|k| k == out));
+                let (Some(out_index), Some(ours)) = (out_index, snapshot(producer)) else {
+                    continue;
+                };
+                edges.push(EdgeSummary::new(
+                    format!("{src}/{out}"),
+                    format!("{}.{name}", consumer.id),
+                    &ours,
+                    out_index,
+                    &theirs,
+                    input,
+                    consumer.lost_in_crash[input],
+                ));
+            }
+        }
+        edges
+    }
+}
+
+impl Proc {
+    /// What the dead incarnation held and never settled is lost with it: count it, so the
+    /// next incarnation's counts balance on their own.
+    fn settle_crash(&mut self) {
+        let Ok(snapshot) = Counters::read(&self.counters, self.ports.0, self.ports.1) else {
+            return;
+        };
+        for (port, lost) in self.lost_in_crash.iter_mut().enumerate() {
+            *lost = snapshot.held(port);
+        }
+    }
+}
+
+/// Where a node's counters live: shared memory where the system has it.
+fn counters_path(namespace: &str, node: &str) -> PathBuf {
+    let shm = Path::new("/dev/shm");
+    let dir = if shm.is_dir() {
+        shm.to_path_buf()
+    } else {
+        std::env::temp_dir()
+    };
+    dir.join(format!("gradeflow.{namespace}.{node}.counters"))
 }
 
 fn supervisor_node_name(graph: &str) -> String {

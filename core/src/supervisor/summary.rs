@@ -2,6 +2,7 @@
 
 use super::Outcome;
 use super::process::Reaped;
+use crate::counters::{InputCount, OutputCount, Snapshot};
 use crate::stats::NodeStats;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -18,6 +19,7 @@ pub struct Carried {
     pub dropped_backpressure: u64,
     pub dropped_malformed: u64,
     pub dropped_remote: u64,
+    pub dropped_expired: u64,
     /// CPU time of reaped processes, as the kernel accounted it.
     pub cpu: Duration,
     pub peak_rss_kb: u64,
@@ -35,6 +37,7 @@ impl Carried {
         self.dropped_backpressure += s.dropped_backpressure;
         self.dropped_malformed += s.dropped_malformed;
         self.dropped_remote += s.dropped_remote;
+        self.dropped_expired += s.dropped_expired;
         self.span(s);
     }
 
@@ -54,6 +57,7 @@ impl Carried {
             + self.dropped_backpressure
             + self.dropped_malformed
             + self.dropped_remote
+            + self.dropped_expired
     }
 
     pub fn add_process(&mut self, r: &Reaped) {
@@ -86,6 +90,8 @@ pub struct NodeSummary {
     pub dropped_malformed: u64,
     /// Lost between hosts (sequence gaps on a Zenoh link) or not taken by a remote host.
     pub dropped_remote: u64,
+    /// Older than an input's age bound (`max_age_ms`) before it could be delivered.
+    pub dropped_expired: u64,
     /// Total CPU time of the node's processes.
     pub cpu_ms: f64,
 }
@@ -121,8 +127,85 @@ impl NodeSummary {
             dropped_backpressure: carried.dropped_backpressure + last.dropped_backpressure,
             dropped_malformed: carried.dropped_malformed + last.dropped_malformed,
             dropped_remote: carried.dropped_remote + last.dropped_remote,
+            dropped_expired: carried.dropped_expired + last.dropped_expired,
             cpu_ms,
         }
+    }
+}
+
+/// One edge of the graph over the whole run, from the producer's and the consumer's
+/// counters ([`crate::counters`]). Every frame the producer published is in exactly one
+/// of: `overflow`, `missed`, or `received`; every frame received is in exactly one of
+/// `delivered`, `stale`, `unmatched`, `expired`, `malformed`, `lost_in_crash`, `held`.
+#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+pub struct EdgeSummary {
+    /// `node/output`.
+    pub from: String,
+    /// `node.input`.
+    pub to: String,
+    pub published: u64,
+    pub received: u64,
+    pub delivered: u64,
+    /// Lost in a latest-only ring (sequence gaps).
+    pub overflow: u64,
+    pub stale: u64,
+    pub unmatched: u64,
+    pub expired: u64,
+    pub malformed: u64,
+    /// Taken in by a consumer incarnation that died before it settled them.
+    pub lost_in_crash: u64,
+    /// Published but never taken in: sent while the consumer was down, lost with a dead
+    /// producer's shared memory, or given up at shutdown (the rest of `published`).
+    pub missed: u64,
+    /// Still queued in the consumer when the run ended.
+    pub held: u64,
+}
+
+impl EdgeSummary {
+    /// `producer`'s output `out` to `consumer`'s input `input`; `lost_in_crash` as the
+    /// supervisor settled it at the consumer's deaths.
+    pub fn new(
+        from: String,
+        to: String,
+        producer: &Snapshot,
+        out: usize,
+        consumer: &Snapshot,
+        input: usize,
+        lost_in_crash: u64,
+    ) -> EdgeSummary {
+        let get = |c: InputCount| consumer.input(input, c);
+        let published = producer.output(out, OutputCount::Published);
+        let received = get(InputCount::Received);
+        let overflow = get(InputCount::Overflow);
+        EdgeSummary {
+            from,
+            to,
+            published,
+            received,
+            delivered: get(InputCount::Delivered),
+            overflow,
+            stale: get(InputCount::Stale),
+            unmatched: get(InputCount::Unmatched),
+            expired: get(InputCount::Expired),
+            malformed: get(InputCount::Malformed),
+            lost_in_crash,
+            missed: published.saturating_sub(received + overflow),
+            held: consumer.held(input).saturating_sub(lost_in_crash),
+        }
+    }
+
+    /// The counts add up: nothing received is unaccounted for, and the consumer never
+    /// received more than was published.
+    pub fn balances(&self) -> bool {
+        self.received + self.overflow + self.missed == self.published
+            && self.delivered
+                + self.stale
+                + self.unmatched
+                + self.expired
+                + self.malformed
+                + self.lost_in_crash
+                + self.held
+                == self.received
     }
 }
 
@@ -132,6 +215,8 @@ pub struct Summary {
     pub outcome: String,
     pub duration_s: f64,
     pub nodes: BTreeMap<String, NodeSummary>,
+    /// Every edge between two nodes of this host.
+    pub edges: Vec<EdgeSummary>,
 }
 
 impl Summary {
@@ -145,6 +230,7 @@ impl Summary {
             },
             duration_s: duration.as_secs_f64(),
             nodes: BTreeMap::new(),
+            edges: Vec::new(),
         }
     }
 }

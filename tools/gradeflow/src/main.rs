@@ -49,6 +49,9 @@ pub struct RunArgs {
     /// Of a graph split across hosts, run this host's nodes (default: `[graph].default_host`).
     #[arg(long)]
     host: Option<String>,
+    /// Apply the graph's `[profile.NAME]` to every input (e.g. `live`: bounded latency).
+    #[arg(long)]
+    profile: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -59,6 +62,9 @@ enum Cmd {
         /// Only check the file itself: skip executables and their contracts.
         #[arg(long)]
         structure_only: bool,
+        /// Check the graph as `run --profile NAME` runs it.
+        #[arg(long)]
+        profile: Option<String>,
     },
     /// Print the graph as Graphviz DOT.
     Graph { graph: PathBuf },
@@ -113,7 +119,8 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
         Cmd::Check {
             graph,
             structure_only,
-        } => Ok(check_cmd(&graph, structure_only)),
+            profile,
+        } => Ok(check_cmd(&graph, structure_only, profile.as_deref())),
         Cmd::Graph { graph } => match load(&graph) {
             Some(g) => {
                 print!("{}", dot::to_dot(&g));
@@ -141,6 +148,20 @@ fn dispatch(cmd: Cmd) -> Result<ExitCode> {
 
 /// Check a loaded graph's executables and run it under the supervisor.
 fn run_graph(g: &Graph, args: &RunArgs) -> Result<ExitCode> {
+    let profiled;
+    let g = match &args.profile {
+        Some(p) => match g.clone().with_profile(p) {
+            Ok(with) => {
+                profiled = with;
+                &profiled
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::FAILURE);
+            }
+        },
+        None => g,
+    };
     let env = check::check_environment(g);
     if env.has_errors() {
         eprintln!("{env}");
@@ -217,10 +238,19 @@ fn load(path: &std::path::Path) -> Option<Graph> {
     }
 }
 
-fn check_cmd(path: &std::path::Path, structure_only: bool) -> ExitCode {
-    let Some(g) = load(path) else {
+fn check_cmd(path: &std::path::Path, structure_only: bool, profile: Option<&str>) -> ExitCode {
+    let Some(mut g) = load(path) else {
         return ExitCode::FAILURE;
     };
+    if let Some(p) = profile {
+        g = match g.with_profile(p) {
+            Ok(g) => g,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        };
+    }
     if !structure_only {
         let env = check::check_environment(&g);
         if !env.0.is_empty() {
