@@ -649,3 +649,103 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
         );
     }
 }
+
+fn script(s: &Scratch, name: &str, body: &str) {
+    let path = s.path(name);
+    std::fs::write(&path, format!("#!/bin/sh\n{body}\n")).unwrap();
+    std::fs::set_permissions(&path, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+}
+
+const CRASHING_NODE: &str = r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-tick"
+params = { rate_hz = 20.0 }
+[node.outputs.tick]
+dtype = "u64"
+shape = [1]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { t = "src/tick" }
+
+[[node]]
+id = "crashy"
+exec = "./crash.sh"
+contract = false
+"#;
+
+#[test]
+fn a_configuration_error_fails_the_graph_at_once_and_is_never_restarted() {
+    let _serial = serial();
+    let s = Scratch::new("config-error");
+    // What a node does on a bad param, model or contract (the SDK's exit status for them).
+    script(
+        &s,
+        "crash.sh",
+        "sleep 0.2\necho ' ERROR param \"model\": /x/y.onnx: not an ONNX file' >&2\nexit 78",
+    );
+    let graph = s.graph(&format!(
+        "{CRASHING_NODE}restart = {{ policy = \"on-failure\", max_restarts = 5 }}\n"
+    ));
+    let t = Instant::now();
+    let mut run = start_run(&s, &graph, &["--duration", "20s"]);
+    let status = wait_for(&mut run, Duration::from_secs(15));
+    let log = log(&s);
+    assert_eq!(status.code(), Some(1), "{log}");
+    assert!(t.elapsed() < Duration::from_secs(5), "{log}");
+    assert!(!log.contains("restarting crashy"), "{log}");
+    assert!(
+        log.contains(
+            "node \"crashy\" failed: configuration error, not restarted: param \"model\": /x/y.onnx: not an ONNX file"
+        ),
+        "{log}"
+    );
+}
+
+#[test]
+fn the_restart_budget_counts_within_its_window_not_over_the_lifetime() {
+    let _serial = serial();
+    // Crashes 0.2 s after each start; restarts come about 0.9 s apart.
+    let crash = "sleep 0.2\necho ' ERROR lost the device' >&2\nexit 1";
+    let restart = "restart = { policy = \"on-failure\", max_restarts = 3, backoff_ms = 700, max_backoff_ms = 700";
+
+    // At most 3 restarts in any 2 s: a node that crashes now and then runs on.
+    let s = Scratch::new("window");
+    script(&s, "crash.sh", crash);
+    let graph = s.graph(&format!(
+        "{CRASHING_NODE}{restart}, restart_window_s = 2 }}\n"
+    ));
+    let mut run = start_run(&s, &graph, &["--duration", "6s"]);
+    let status = wait_for(&mut run, Duration::from_secs(20));
+    let text = log(&s);
+    assert!(status.success(), "{text}");
+    let summary = s.json("summary.json");
+    assert_eq!(summary["outcome"], "stopped: duration reached", "{summary}");
+    let restarts = u(&node(&summary, "crashy")["restarts"]);
+    assert!(
+        restarts > 3,
+        "more restarts than the budget, spread out: {restarts}\n{text}"
+    );
+    // The same error from every incarnation is shown once.
+    assert_eq!(text.matches("lost the device").count(), 1, "{text}");
+
+    // In a 60 s window the fourth crash within a few seconds ends the graph.
+    let s = Scratch::new("window");
+    script(&s, "crash.sh", crash);
+    let graph = s.graph(&format!(
+        "{CRASHING_NODE}{restart}, restart_window_s = 60 }}\n"
+    ));
+    let mut run = start_run(&s, &graph, &["--duration", "20s"]);
+    let status = wait_for(&mut run, Duration::from_secs(20));
+    let text = log(&s);
+    assert_eq!(status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("node \"crashy\" failed: exit status 1 after 3 restarts within 60 s (max_restarts reached): lost the device"),
+        "{text}"
+    );
+}
