@@ -4,6 +4,7 @@ pub mod check;
 pub mod diag;
 pub mod dot;
 pub mod hosts;
+pub mod profile;
 pub mod spec;
 
 pub use diag::{Diagnostic, Diagnostics, Severity};
@@ -75,32 +76,6 @@ impl Graph {
         }
         graph.warnings = diags;
         Ok(graph)
-    }
-
-    /// The graph with profile `name` applied to every input ([`spec::ProfileSpec`]).
-    pub fn with_profile(mut self, name: &str) -> Result<Graph, String> {
-        let Some(profile) = self.spec.profile.get(name).map(|p| p.get_ref().clone()) else {
-            let known: Vec<&str> = self.spec.profile.keys().map(String::as_str).collect();
-            return Err(format!(
-                "{}: no profile {name:?} (the graph has: {})",
-                self.path.display(),
-                if known.is_empty() {
-                    "none".to_string()
-                } else {
-                    known.join(", ")
-                }
-            ));
-        };
-        for node in &mut self.spec.node {
-            for input in node.get_mut().inputs.values_mut() {
-                let table = &mut input.get_mut().0;
-                table.queue = profile.queue.unwrap_or(table.queue);
-                table.overflow = profile.overflow.unwrap_or(table.overflow);
-                table.max_age_ms = profile.max_age_ms.or(table.max_age_ms);
-            }
-        }
-        self.profile = Some(name.to_string());
-        Ok(self)
     }
 
     pub fn name(&self) -> &str {

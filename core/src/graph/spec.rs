@@ -22,9 +22,10 @@ pub struct GraphSpec {
     pub profile: BTreeMap<String, Spanned<ProfileSpec>>,
 }
 
-/// How every input of the graph delivers under a profile: each key given here replaces
-/// that key of every input. A graph stays lossless for evaluation and gets, for example, a
-/// `live` profile for deployment whose inputs drop what is too old to be worth computing.
+/// How the graph's inputs deliver under a profile: each key given here replaces that key of
+/// every input, and `[profile.NAME.node.ID]` replaces keys again for one node's inputs. A
+/// graph stays lossless for evaluation and gets, for example, a `live` profile for
+/// deployment whose inputs drop what is too old to be worth computing.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProfileSpec {
@@ -36,6 +37,53 @@ pub struct ProfileSpec {
     pub overflow: Option<Overflow>,
     #[serde(default)]
     pub max_age_ms: Option<u64>,
+    /// Per node id, keys that replace the profile's own for that node's inputs.
+    #[serde(default)]
+    pub node: BTreeMap<String, Spanned<InputOverrides>>,
+}
+
+/// Input keys a profile replaces.
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputOverrides {
+    #[serde(default)]
+    pub queue: Option<usize>,
+    #[serde(default)]
+    pub overflow: Option<Overflow>,
+    #[serde(default)]
+    pub max_age_ms: Option<u64>,
+}
+
+impl InputOverrides {
+    /// These keys, then `over`'s where it sets them.
+    pub fn then(self, over: InputOverrides) -> InputOverrides {
+        InputOverrides {
+            queue: over.queue.or(self.queue),
+            overflow: over.overflow.or(self.overflow),
+            max_age_ms: over.max_age_ms.or(self.max_age_ms),
+        }
+    }
+
+    pub fn apply(&self, table: &mut InputTable) {
+        table.queue = self.queue.unwrap_or(table.queue);
+        table.overflow = self.overflow.unwrap_or(table.overflow);
+        table.max_age_ms = self.max_age_ms.or(table.max_age_ms);
+    }
+}
+
+impl ProfileSpec {
+    /// What the profile sets on the inputs of node `id`.
+    pub fn for_node(&self, id: &str) -> InputOverrides {
+        let all = InputOverrides {
+            queue: self.queue,
+            overflow: self.overflow,
+            max_age_ms: self.max_age_ms,
+        };
+        match self.node.get(id) {
+            Some(n) => all.then(*n.get_ref()),
+            None => all,
+        }
+    }
 }
 
 /// One machine of a multi-host graph. Edges between hosts travel over Zenoh; edges within

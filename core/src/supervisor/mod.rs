@@ -111,9 +111,9 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     transport::quiet_iceoryx2();
     let namespace = graph.shm_namespace();
     ensure_not_running(&namespace)?;
-    let cleaned = transport::cleanup_dead_nodes();
+    let cleaned = transport::cleanup_dead_nodes() + remove_stale_counters(&namespace);
     if cleaned > 0 {
-        tracing::info!("removed stale shared memory of {cleaned} dead iceoryx2 node(s)");
+        tracing::info!("removed stale shared memory of {cleaned} dead node(s)");
     }
     let graph_path = std::fs::canonicalize(&graph.path)?;
     let iox = transport::create_iox_node(&supervisor_node_name(&namespace))?;
@@ -601,15 +601,36 @@ impl Proc {
     }
 }
 
-/// Where a node's counters live: shared memory where the system has it.
-fn counters_path(namespace: &str, node: &str) -> PathBuf {
+/// Where the nodes' counters live: shared memory where the system has it.
+fn counters_dir() -> PathBuf {
     let shm = Path::new("/dev/shm");
-    let dir = if shm.is_dir() {
+    if shm.is_dir() {
         shm.to_path_buf()
     } else {
         std::env::temp_dir()
+    }
+}
+
+fn counters_path(namespace: &str, node: &str) -> PathBuf {
+    counters_dir().join(format!("gradeflow.{namespace}.{node}.counters"))
+}
+
+/// Counters files a supervisor of this graph left when it was killed; none can be in use,
+/// since a second supervisor of a running graph is refused.
+fn remove_stale_counters(namespace: &str) -> usize {
+    let prefix = format!("gradeflow.{namespace}.");
+    let Ok(entries) = std::fs::read_dir(counters_dir()) else {
+        return 0;
     };
-    dir.join(format!("gradeflow.{namespace}.{node}.counters"))
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with(&prefix) && name.ends_with(".counters")
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
 }
 
 fn supervisor_node_name(graph: &str) -> String {
