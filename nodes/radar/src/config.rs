@@ -44,6 +44,31 @@ impl FmcwConfig {
         }
     }
 
+    /// An outdoor profile like red-rover's: 33.5 MHz/µs, so 8.74 cm range bins reaching
+    /// 22.4 m, twice GRT indoor's. Only the slope and the bin size are red-rover's figures;
+    /// the rest is GRT indoor's (256 samples at 5 Msps, 64 loops of 3 TX, 4 RX, the same
+    /// chirp timing), which keeps the frame, and so the node's output, the same shape, and
+    /// the Doppler axis the same (±1.2 m/s). At the lower slope the 59 µs ramp sweeps
+    /// 1.98 GHz, well inside the 77–81 GHz band.
+    pub fn rover_outdoor() -> FmcwConfig {
+        FmcwConfig {
+            slope_hz_per_s: 33.5e12,
+            ..FmcwConfig::grt_indoor()
+        }
+    }
+
+    /// The profiles a node can be configured with, by name.
+    pub const PROFILES: [&str; 2] = ["grt_indoor", "rover_outdoor"];
+
+    /// The profile called `name` (one of [`Self::PROFILES`]).
+    pub fn profile(name: &str) -> Option<FmcwConfig> {
+        match name {
+            "grt_indoor" => Some(FmcwConfig::grt_indoor()),
+            "rover_outdoor" => Some(FmcwConfig::rover_outdoor()),
+            _ => None,
+        }
+    }
+
     /// Swept bandwidth while sampling, in Hz.
     pub fn bandwidth(&self) -> f64 {
         self.slope_hz_per_s * self.samples as f64 / self.sample_rate
@@ -132,6 +157,24 @@ mod tests {
         assert!((c.max_range() - 11.18).abs() < 0.01);
         assert!((c.velocity_resolution() * 100.0 - 3.8).abs() < 0.1);
         assert!((c.max_velocity() - 1.22).abs() < 0.02);
+    }
+
+    #[test]
+    fn rover_outdoor_has_8_7_cm_bins_and_the_frame_shape_of_every_profile() {
+        let c = FmcwConfig::profile("rover_outdoor").unwrap();
+        assert!((c.slope_hz_per_s / 1e12 - 33.5).abs() < 1e-9);
+        assert!((c.range_resolution() * 100.0 - 8.74).abs() < 0.01);
+        assert!((c.max_range() - 22.37).abs() < 0.01);
+        assert!(c.ramp_end_s * c.slope_hz_per_s < 4e9, "inside 77-81 GHz");
+        for name in FmcwConfig::PROFILES {
+            let p = FmcwConfig::profile(name).unwrap();
+            assert_eq!(
+                p.frame_shape(),
+                FmcwConfig::grt_indoor().frame_shape(),
+                "{name}"
+            );
+        }
+        assert_eq!(FmcwConfig::profile("grt-indoor"), None);
     }
 
     #[test]

@@ -4,7 +4,9 @@
 pub mod cli;
 pub mod config;
 pub mod dca1000;
+pub mod lanes;
 pub mod recording;
 pub mod sim;
 
 pub use config::FmcwConfig;
+pub use lanes::LaneOrder;
