@@ -7,13 +7,17 @@
 //! - `replay`: a red-rover radar directory or a DCA1000 `.bin` at `path`, at the recorded
 //!   speed × `speed` (0 = as fast as consumers take it), optionally looping.
 //! - `dca1000`: live capture over UDP from a DCA1000EVM, optionally configuring it first.
+//!
+//! `profile` picks the chirp profile (every one has the same frame shape, so the output's
+//! contract does not depend on it) and `lane_order` how a capture's int16 words pair up
+//! into I and Q (see `gradeflow_radar::lanes`).
 
 use gradeflow_core::prelude::*;
-use gradeflow_fft::iq_from_iiqq_into;
-use gradeflow_radar::FmcwConfig;
-use gradeflow_radar::dca1000::{self, Assembler, Control};
+use gradeflow_radar::dca1000::monitor::{Counts, Monitor};
+use gradeflow_radar::dca1000::{self, Assembler, Control, Datagrams};
 use gradeflow_radar::recording::Recording;
 use gradeflow_radar::sim::{self, SimParams, Synthesizer};
+use gradeflow_radar::{FmcwConfig, LaneOrder};
 use gradeflow_scene::Building;
 use num_complex::Complex32;
 use std::net::{IpAddr, SocketAddr};
@@ -21,109 +25,167 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 fn main() -> ExitCode {
-    let cfg = FmcwConfig::grt_indoor();
-    let shape: Vec<Dim> = cfg
+    let shape: Vec<Dim> = FmcwConfig::grt_indoor()
         .frame_shape()
         .iter()
         .map(|&d| Dim::Fixed(d as u64))
         .collect();
-    let contract =
-        Contract::new(
-            "gradeflow-radar",
-            "IWR1843 raw frames: simulated, replayed or captured live (DCA1000)",
-        )
-        .param(
-            ParamContract::string("mode")
-                .default("sim")
-                .help("sim | replay | dca1000"),
-        )
-        .param(
-            ParamContract::float("rate_hz")
-                .default(10.0)
-                .help("sim, and replay of .bin files: frames per second"),
-        )
-        .param(
-            ParamContract::int("building")
-                .default(0)
-                .help("sim: building seed"),
-        )
-        .param(
-            ParamContract::float("scene_fps")
-                .default(10.0)
-                .help("sim: scene time per frame id"),
-        )
-        .param(
-            ParamContract::float("noise")
-                .default(SimParams::default().noise)
-                .help("sim: thermal noise per I/Q in ADC counts"),
-        )
-        .param(
-            ParamContract::path("path")
-                .default("")
-                .help("replay: red-rover radar directory or DCA1000 .bin"),
-        )
-        .param(
-            ParamContract::float("speed")
-                .default(1.0)
-                .help("replay: 1 = recorded speed, 0 = as fast as possible"),
-        )
-        .param(
-            ParamContract::bool("loop")
-                .default(false)
-                .help("replay: start over at the end"),
-        )
-        .param(
-            ParamContract::string("bind")
-                .default("192.168.33.30")
-                .help("dca1000: host address"),
-        )
-        .param(ParamContract::int("data_port").default(dca1000::DEFAULT_DATA_PORT as i64))
-        .param(
-            ParamContract::string("fpga")
-                .default("192.168.33.180")
-                .help("dca1000: card address"),
-        )
-        .param(
-            ParamContract::int("config_port")
-                .default(dca1000::DEFAULT_CONFIG_PORT as i64)
-                .help("dca1000: the card's config port"),
-        )
-        .param(
-            ParamContract::int("host_config_port")
-                .default(dca1000::DEFAULT_CONFIG_PORT as i64)
-                .help("dca1000: local port for config replies (0 = any)"),
-        )
-        .param(
-            ParamContract::bool("configure")
-                .default(true)
-                .help("dca1000: send the start-up command sequence"),
-        )
-        .param(
-            ParamContract::int("packet_delay_us")
-                .default(25)
-                .help("dca1000: delay between packets"),
-        )
-        .param(ParamContract::string("radar_cli").default("").help(
+    let contract = Contract::new(
+        "gradeflow-radar",
+        "IWR1843 raw frames: simulated, replayed or captured live (DCA1000)",
+    )
+    .param(
+        ParamContract::string("mode")
+            .default("sim")
+            .help("sim | replay | dca1000"),
+    )
+    .param(ParamContract::string("profile").default("grt_indoor").help(
+        "chirp profile: grt_indoor (4.37 cm bins to 11.2 m) | rover_outdoor (8.74 cm to 22.4 m)",
+    ))
+    .param(ParamContract::string("lane_order").default("q_first").help(
+        "replay and dca1000: q_first (mmWave SDK CLI profiles, red-rover, xwr) | \
+                 i_first (mmWave Studio)",
+    ))
+    .param(
+        ParamContract::float("rate_hz")
+            .default(10.0)
+            .help("sim, and replay of .bin files: frames per second"),
+    )
+    .param(
+        ParamContract::int("building")
+            .default(0)
+            .help("sim: building seed"),
+    )
+    .param(
+        ParamContract::float("scene_fps")
+            .default(10.0)
+            .help("sim: scene time per frame id"),
+    )
+    .param(
+        ParamContract::float("noise")
+            .default(SimParams::default().noise)
+            .help("sim: thermal noise per I/Q in ADC counts"),
+    )
+    .param(
+        ParamContract::path("path")
+            .default("")
+            .help("replay: red-rover radar directory or DCA1000 .bin"),
+    )
+    .param(
+        ParamContract::float("speed")
+            .default(1.0)
+            .help("replay: 1 = recorded speed, 0 = as fast as possible"),
+    )
+    .param(
+        ParamContract::bool("loop")
+            .default(false)
+            .help("replay: start over at the end"),
+    )
+    .param(
+        ParamContract::string("bind")
+            .default("192.168.33.30")
+            .help("dca1000: host address"),
+    )
+    .param(ParamContract::int("data_port").default(dca1000::DEFAULT_DATA_PORT as i64))
+    .param(
+        ParamContract::string("fpga")
+            .default("192.168.33.180")
+            .help("dca1000: card address"),
+    )
+    .param(
+        ParamContract::int("config_port")
+            .default(dca1000::DEFAULT_CONFIG_PORT as i64)
+            .help("dca1000: the card's config port"),
+    )
+    .param(
+        ParamContract::int("host_config_port")
+            .default(dca1000::DEFAULT_CONFIG_PORT as i64)
+            .help("dca1000: local port for config replies (0 = any)"),
+    )
+    .param(
+        ParamContract::bool("configure")
+            .default(true)
+            .help("dca1000: send the start-up command sequence"),
+    )
+    .param(
+        ParamContract::int("packet_delay_us")
+            .default(25)
+            .help("dca1000: delay between packets"),
+    )
+    .param(
+        ParamContract::int("recv_buffer").default(16 << 20).help(
+            "dca1000: socket receive buffer in bytes (the kernel caps it at net.core.rmem_max)",
+        ),
+    )
+    .param(
+        ParamContract::bool("receive_thread").default(true).help(
+            "dca1000: read the socket on a thread of its own, so publishing never costs packets",
+        ),
+    )
+    .param(
+        ParamContract::string("radar_cli").default("").help(
             "dca1000: the radar's CLI UART (e.g. /dev/ttyACM0); empty = configured elsewhere",
-        ))
-        .param(
-            ParamContract::path("radar_cfg")
-                .default("")
-                .help("dca1000: mmWave CLI profile sent line by line over radar_cli"),
-        )
-        .output(PortContract::new("raw").dtype(DType::C32).shape(shape));
+        ),
+    )
+    .param(
+        ParamContract::path("radar_cfg")
+            .default("")
+            .help("dca1000: mmWave CLI profile sent line by line over radar_cli"),
+    )
+    .output(PortContract::new("raw").dtype(DType::C32).shape(shape));
     run_node(contract, |ctx| {
         let mode: String = ctx.param("mode")?;
+        let profile: String = ctx.param("profile")?;
+        let cfg = FmcwConfig::profile(&profile).ok_or_else(|| Error::Param {
+            name: "profile".into(),
+            message: format!(
+                "unknown chirp profile {profile:?} ({})",
+                FmcwConfig::PROFILES.join(", ")
+            ),
+        })?;
+        let lanes: String = ctx.param("lane_order")?;
+        let lanes = LaneOrder::from_name(&lanes).ok_or_else(|| Error::Param {
+            name: "lane_order".into(),
+            message: format!(
+                "unknown lane order {lanes:?} ({})",
+                LaneOrder::NAMES.join(", ")
+            ),
+        })?;
+        let profile = Profile {
+            name: profile,
+            cfg,
+            lanes,
+        };
         match mode.as_str() {
-            "sim" => run_sim(ctx, &cfg),
-            "replay" => run_replay(ctx, &cfg),
-            "dca1000" => run_capture(ctx, &cfg),
+            "sim" => run_sim(ctx, &profile.cfg),
+            "replay" => run_replay(ctx, &profile),
+            "dca1000" => run_capture(ctx, &profile),
             other => Err(Error::Param {
                 name: "mode".into(),
                 message: format!("unknown mode {other:?} (sim, replay, dca1000)"),
             }),
         }
     })
+}
+
+/// How the frames are to be read: the chirp profile and the lane order.
+struct Profile {
+    name: String,
+    cfg: FmcwConfig,
+    lanes: LaneOrder,
+}
+
+impl Profile {
+    /// For messages: which profile a file or stream was read with.
+    fn describe(&self) -> String {
+        let [l, t, r, n] = self.cfg.frame_shape();
+        format!(
+            "chirp profile {} ({:.3} MHz/µs, {l} loops × {t} TX × {r} RX × {n} samples: {} bytes a frame)",
+            self.name,
+            self.cfg.slope_hz_per_s / 1e12,
+            l * t * r * n * 4
+        )
+    }
 }
 
 fn shape(cfg: &FmcwConfig) -> Vec<u64> {
@@ -162,7 +224,8 @@ fn run_sim(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
     Ok(())
 }
 
-fn run_replay(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
+fn run_replay(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
+    let cfg = &profile.cfg;
     let path: String = ctx.param("path")?;
     if path.is_empty() {
         return Err(Error::Param {
@@ -173,6 +236,8 @@ fn run_replay(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
     let path = ctx.graph().dir().join(path);
     let [l, t, r, n] = cfg.frame_shape();
     let raw_shape = vec![l, t, r, 2 * n];
+    // Neither a `.bin` nor red-rover's metadata records the chirp parameters, so the frame
+    // size (and red-rover's declared shape) is all a recording can be checked against.
     let mut rec = if path.is_dir() {
         Recording::open_rover(&path)
     } else {
@@ -180,14 +245,15 @@ fn run_replay(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
     }
     .map_err(|e| Error::Param {
         name: "path".into(),
-        message: e.to_string(),
+        message: format!("{e}; read with the {}", profile.describe()),
     })?;
     if rec.frame_shape != raw_shape {
         return Err(Error::Param {
             name: "path".into(),
             message: format!(
-                "recorded frames are {:?}, this radar configuration needs {raw_shape:?}",
-                rec.frame_shape
+                "recorded frames are {:?}, the {} needs {raw_shape:?}",
+                rec.frame_shape,
+                profile.describe()
             ),
         });
     }
@@ -199,9 +265,9 @@ fn run_replay(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
     let mut clock = ctx.replay_clock(times, period, ctx.param("speed")?, ctx.param("loop")?);
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
-    let mut iiqq = vec![0i16; l * t * r * 2 * n];
+    let mut words = vec![0i16; l * t * r * 2 * n];
     while let Some((frame_id, i)) = ctx.next_record(&mut clock) {
-        rec.read_frame(i, &mut iiqq).map_err(|e| Error::Param {
+        rec.read_frame(i, &mut words).map_err(|e| Error::Param {
             name: "path".into(),
             message: e.to_string(),
         })?;
@@ -210,13 +276,17 @@ fn run_replay(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
             meta.flags |= flags::INCOMPLETE;
         }
         out.publish_typed::<Complex32>(meta, &shape, |buf| {
-            iq_from_iiqq_into(&iiqq, buf).expect("buffer sized from the same shape");
+            profile
+                .lanes
+                .to_complex(&words, buf)
+                .expect("buffer sized from the same shape");
         })?;
     }
     Ok(())
 }
 
-fn run_capture(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
+fn run_capture(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
+    let cfg = &profile.cfg;
     let addr = |key: &str, port: &str| -> Result<SocketAddr> {
         let ip: String = ctx.param(key)?;
         let ip: IpAddr = ip.parse().map_err(|e| Error::Param {
@@ -226,8 +296,20 @@ fn run_capture(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
         Ok(SocketAddr::new(ip, ctx.param::<u16>(port)?))
     };
     let data = addr("bind", "data_port")?;
-    let socket = dca1000::bind_data_socket(data, 16 << 20)
+    let asked: usize = ctx.param("recv_buffer")?;
+    let socket = dca1000::bind_data_socket(data, asked)
         .map_err(|e| Error::Usage(format!("cannot listen on {data}: {e}")))?;
+    // Linux reports twice what it grants (the rest is its bookkeeping), capped by rmem_max.
+    let granted = socket2::SockRef::from(&socket)
+        .recv_buffer_size()
+        .map_err(|e| Error::Usage(format!("capture socket on {data}: {e}")))?;
+    let threaded: bool = ctx.param("receive_thread")?;
+    let mut datagrams = if threaded {
+        Datagrams::threaded(socket, dca1000::receiver::CHANNEL_DATAGRAMS)
+    } else {
+        Datagrams::inline(socket)
+    }
+    .map_err(|e| Error::Usage(format!("capture socket on {data}: {e}")))?;
     let control = if ctx.param::<bool>("configure")? {
         let card = addr("fpga", "config_port")?;
         let bind = SocketAddr::new(data.ip(), ctx.param::<u16>("host_config_port")?);
@@ -241,51 +323,54 @@ fn run_capture(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
         None
     };
     // The radar is configured and started after the card records, so no chirp is missed.
-    let (port, profile): (String, String) = (ctx.param("radar_cli")?, ctx.param("radar_cfg")?);
+    let (port, radar_cfg): (String, String) = (ctx.param("radar_cli")?, ctx.param("radar_cfg")?);
     if !port.is_empty() {
-        let profile = ctx.graph().dir().join(profile);
-        let n = gradeflow_radar::cli::configure(&port, &profile, Duration::from_secs(2))
+        let radar_cfg = ctx.graph().dir().join(radar_cfg);
+        let n = gradeflow_radar::cli::configure(&port, &radar_cfg, Duration::from_secs(2))
             .map_err(|e| Error::Usage(e.to_string()))?;
         tracing::info!(
             "radar at {port}: {n} profile commands from {} accepted",
-            profile.display()
+            radar_cfg.display()
         );
     }
+    tracing::info!(
+        "capturing on {data} with the {}, {:?} lanes, receive thread {}, receive buffer \
+         {granted} bytes (asked {asked})",
+        profile.describe(),
+        profile.lanes,
+        if threaded { "on" } else { "off" }
+    );
     let [l, t, r, n] = cfg.frame_shape();
     let mut assembler = Assembler::new(l * t * r * n * 4);
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
-    let mut buf = vec![0u8; 65536];
-    let mut iiqq = vec![0i16; l * t * r * 2 * n];
+    let mut words = vec![0i16; l * t * r * 2 * n];
+    // Frame ids are the assembler's indices counted from the first frame published; those
+    // never go backwards or repeat, across lost packets and resyncs alike.
     let mut first: Option<u64> = None;
     let mut published = 0u64;
-    let mut last_log = Instant::now();
+    let mut monitor = Monitor::new(Instant::now());
+    let counts = |a: &Assembler, d: &Datagrams| Counts {
+        assembler: a.stats,
+        dropped: d.dropped(),
+    };
     let limit = ctx.frame_limit();
     let mut result = Ok(());
+    let mut frames = vec![];
     while ctx.running() && limit.is_none_or(|m| published < m) {
-        let n = match socket.recv(&mut buf) {
-            Ok(n) => n,
-            // Timeouts let the loop notice a stop request; a signal interrupts the read.
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock
-                        | std::io::ErrorKind::TimedOut
-                        | std::io::ErrorKind::Interrupted
-                ) =>
-            {
-                continue;
+        match datagrams.recv() {
+            Ok(Some((datagram, time_ns))) => {
+                assembler.push(datagram, time_ns, |f| frames.push(f));
             }
+            Ok(None) => {}
             Err(e) => {
-                result = Err(Error::Usage(format!("capture socket: {e}")));
+                result = Err(Error::Usage(format!("capture socket on {data}: {e}")));
                 break;
             }
-        };
-        let mut frames = vec![];
-        assembler.push(&buf[..n], now_ns(), |f| frames.push(f));
-        for f in frames {
+        }
+        for f in frames.drain(..) {
             let base = *first.get_or_insert(f.index);
-            for (o, b) in iiqq.iter_mut().zip(f.bytes.chunks_exact(2)) {
+            for (o, b) in words.iter_mut().zip(f.bytes.chunks_exact(2)) {
                 *o = i16::from_le_bytes([b[0], b[1]]);
             }
             let meta = FrameMeta {
@@ -294,16 +379,17 @@ fn run_capture(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
                 flags: if f.complete { 0 } else { flags::INCOMPLETE },
             };
             out.publish_typed::<Complex32>(meta, &shape, |dst| {
-                iq_from_iiqq_into(&iiqq, dst).expect("buffer sized from the same shape");
+                profile
+                    .lanes
+                    .to_complex(&words, dst)
+                    .expect("buffer sized from the same shape");
             })?;
             published += 1;
         }
-        if last_log.elapsed() > Duration::from_secs(5) {
-            last_log = Instant::now();
-            tracing::info!("capture: {:?}", assembler.stats);
-        }
+        monitor.update(&counts(&assembler, &datagrams), Instant::now());
     }
-    tracing::info!("capture ended: {:?}", assembler.stats);
+    monitor.finish(&counts(&assembler, &datagrams));
+    drop(datagrams);
     if let Some(c) = control
         && let Err(e) = c.stop()
     {

@@ -7,11 +7,9 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use gradeflow_fft::{
-    AxisOptions, Complex32, Config, Magnitude, Processor, Representation, iq_from_iiqq_into,
-};
-use gradeflow_radar::FmcwConfig;
+use gradeflow_fft::{AxisOptions, Complex32, Config, Magnitude, Processor, Representation};
 use gradeflow_radar::recording::Recording;
+use gradeflow_radar::{FmcwConfig, LaneOrder};
 use npyz::WriterBuilder;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -36,6 +34,10 @@ pub struct SpectrumArgs {
     magnitude: String,
     #[arg(long, default_value_t = 1e-3)]
     scale: f32,
+    /// How the int16 words pair into I and Q: `q_first` (mmWave SDK CLI profiles,
+    /// red-rover, xwr, simulated data) or `i_first` (mmWave Studio captures).
+    #[arg(long, default_value = "q_first")]
+    lane_order: String,
 }
 
 /// Frames of int16 IIQQ, from whichever container the input is.
@@ -75,6 +77,13 @@ fn open(input: &PathBuf, raw_shape: &[usize]) -> Result<Source> {
 }
 
 pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
+    let lanes = LaneOrder::from_name(&a.lane_order).with_context(|| {
+        format!(
+            "--lane-order {:?}: use {}",
+            a.lane_order,
+            LaneOrder::NAMES.join(" or ")
+        )
+    })?;
     let cfg = FmcwConfig::grt_indoor();
     let [l, t, r, n] = cfg.frame_shape();
     let raw_shape = [l, t, r, 2 * n];
@@ -125,7 +134,7 @@ pub fn run(a: SpectrumArgs) -> Result<ExitCode> {
                 words.copy_from_slice(&data[i * len..(i + 1) * len]);
             }
         }
-        iq_from_iiqq_into(&words, &mut iq)?;
+        lanes.to_complex(&words, &mut iq)?;
         processor.represent(&iq, &repr, &mut spectrum)?;
         out.extend(spectrum.iter().copied())?;
         bar.inc(1);

@@ -1,5 +1,6 @@
 //! A fake DCA1000: a real UDP sender that streams frames the way the card does, injecting
-//! loss, reordering, duplicates and truncated packets, and answers config commands.
+//! loss, reordering, duplicates and truncated packets, restarting its stream or jumping its
+//! byte count on demand, and sending arbitrary datagrams; it also answers config commands.
 //! Used by the capture tests and by `gradeflow fake-dca1000` to exercise a live graph.
 
 use super::{decode_command, encode_data_packet, encode_reply};
@@ -111,6 +112,23 @@ impl FakeDca1000 {
         }
         sent.elapsed = start.elapsed();
         Ok(sent)
+    }
+
+    /// Start the stream over, as the card does after a stop/start record or a power blip:
+    /// sequence number and byte count from the beginning.
+    pub fn restart(&mut self) {
+        self.seq = 1;
+        self.offset = 0;
+    }
+
+    /// Move the byte count `bytes` ahead, as if that much had been sent and lost.
+    pub fn skip(&mut self, bytes: u64) {
+        self.offset += bytes;
+    }
+
+    /// Send one datagram as it is (a hostile or corrupted one), outside the stream.
+    pub fn send_raw(&self, datagram: &[u8]) -> io::Result<()> {
+        self.socket.send_to(datagram, self.dest).map(|_| ())
     }
 
     fn send_chunks(

@@ -2,15 +2,19 @@
 //!
 //! Data packets (UDP port 4098): a little-endian u32 sequence number, a 6-byte
 //! little-endian count of the bytes sent before this packet, then the payload. Frames are
-//! assembled from the byte counts alone ([`assembler`]).
+//! assembled from the byte counts alone ([`assembler`]), from datagrams a receive thread
+//! takes off the socket ([`receiver`]).
 //!
 //! Config commands (UDP port 4096): `0xA55A`, command, payload length, payload, `0xEEAA`,
 //! all little-endian u16; the card answers with header, command, status (0 = OK), footer.
 
 pub mod assembler;
 pub mod fake;
+pub mod monitor;
+pub mod receiver;
 
 pub use assembler::{Assembler, CaptureStats, Frame};
+pub use receiver::Datagrams;
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -51,16 +55,15 @@ pub fn encode_data_packet(seq: u32, offset: u64, payload: &[u8], out: &mut Vec<u
     out.extend_from_slice(payload);
 }
 
-/// A UDP data socket with a receive buffer large enough for ~20 frames of bursts.
+/// A UDP data socket asking for a `recv_buffer`-byte receive buffer, which the kernel caps
+/// at `net.core.rmem_max`; [`Datagrams`] sets the read timeout it polls with.
 pub fn bind_data_socket(addr: SocketAddr, recv_buffer: usize) -> io::Result<UdpSocket> {
     use socket2::{Domain, Protocol, Socket, Type};
     let socket = Socket::new(Domain::for_address(addr), Type::DGRAM, Some(Protocol::UDP))?;
     socket.set_reuse_address(true)?;
     socket.set_recv_buffer_size(recv_buffer)?;
     socket.bind(&addr.into())?;
-    let socket: UdpSocket = socket.into();
-    socket.set_read_timeout(Some(Duration::from_millis(100)))?;
-    Ok(socket)
+    Ok(socket.into())
 }
 
 /// DCA1000 configuration commands.
