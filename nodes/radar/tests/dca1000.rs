@@ -311,6 +311,16 @@ fn hostile_datagrams_never_panic_never_cost_a_clean_frame_and_are_all_counted() 
     assert_eq!((s.jumps, s.restarts, s.lost_bytes), (0, 0, 0), "{s:?}");
 }
 
+/// Three rounds of (round, receive buffer, threaded): the node's buffer and Linux's usual
+/// default cap, inline and threaded.
+fn rounds() -> impl Iterator<Item = (u32, usize, bool)> {
+    (1..=3).flat_map(|r| {
+        [16 << 20, 212_992]
+            .into_iter()
+            .flat_map(move |b| [false, true].map(|t| (r, b, t)))
+    })
+}
+
 /// What the node does with each frame before it can read on: int16 words to complex
 /// samples, written out (to shared memory, in the node).
 fn publish_like(f: &Frame, words: &mut [i16], out: &mut [num_complex::Complex32]) {
@@ -330,36 +340,43 @@ fn publish_like(f: &Frame, words: &mut [i16], out: &mut [num_complex::Complex32]
 fn loss_rate_inline_and_with_the_receive_thread() {
     let n = 200;
     let data = frames(n, 14);
-    println!("| receive | buffer asked | frames incomplete | bytes lost | dropped | Mb/s |");
-    println!("|---|---|---|---|---|---|");
-    for recv_buffer in [16 << 20, 212_992] {
-        for threaded in [false, true] {
-            let (datagrams, addr) = listen(threaded, recv_buffer);
-            let rx = std::thread::spawn(move || {
-                let mut words = vec![0i16; FRAME / 2];
-                let mut out = vec![num_complex::Complex32::new(0.0, 0.0); FRAME / 4];
-                receive(datagrams, |f| publish_like(f, &mut words, &mut out))
-            });
-            let mut fake = FakeDca1000::new(addr, Faults::default(), Some(320e6), 4).unwrap();
-            let sent = fake.send_frames(data.iter().map(Vec::as_slice)).unwrap();
-            let r = rx.join().unwrap();
-            let s = r.stats;
-            for f in r.frames.iter().filter(|f| f.complete) {
-                assert_eq!(f.bytes, data[f.index as usize], "frame {}", f.index);
-            }
-            // Every byte sent is in a frame, or counted lost (zero-filled, or skipped by a
-            // resync), or in a datagram the receive thread dropped.
-            assert!(s.bytes <= sent.bytes, "{s:?}");
-            let incomplete = s.frames_incomplete + (n as u64 - r.frames.len() as u64);
-            let lost = sent.bytes - sent.packets * DATA_HEADER as u64 - s.bytes;
-            println!(
-                "| {} | {} KiB | {incomplete} of {n} | {:.3} % | {} | {:.0} |",
-                if threaded { "thread" } else { "inline" },
-                recv_buffer >> 10,
-                lost as f64 * 100.0 / (n * FRAME) as f64,
-                r.dropped,
-                sent.bytes as f64 * 8.0 / sent.elapsed.as_secs_f64() / 1e6,
-            );
+    println!(
+        "| round | receive | buffer asked | frames incomplete | bytes lost | dropped | Mb/s |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    // Rounds take turns, so that a burst of load elsewhere on the machine hits all of them.
+    for (round, recv_buffer, threaded) in rounds() {
+        let (datagrams, addr) = listen(threaded, recv_buffer);
+        let rx = std::thread::spawn(move || {
+            let mut words = vec![0i16; FRAME / 2];
+            let mut out = vec![num_complex::Complex32::new(0.0, 0.0); FRAME / 4];
+            receive(datagrams, |f| publish_like(f, &mut words, &mut out))
+        });
+        let mut fake = FakeDca1000::new(addr, Faults::default(), Some(320e6), 4).unwrap();
+        let sent = fake.send_frames(data.iter().map(Vec::as_slice)).unwrap();
+        let r = rx.join().unwrap();
+        let s = r.stats;
+        for f in r.frames.iter().filter(|f| f.complete) {
+            assert_eq!(f.bytes, data[f.index as usize], "frame {}", f.index);
         }
+        // Whatever was lost, the frames are accounted for by consecutive indices, and
+        // complete ones are the frames sent.
+        assert!(
+            r.frames
+                .iter()
+                .enumerate()
+                .all(|(i, f)| f.index == i as u64)
+        );
+        assert!(s.bytes <= sent.bytes, "{s:?}");
+        let incomplete = s.frames_incomplete + (n as u64 - r.frames.len() as u64);
+        let lost = sent.bytes - sent.packets * DATA_HEADER as u64 - s.bytes;
+        println!(
+            "| {round} | {} | {} KiB | {incomplete} of {n} | {:.3} % | {} | {:.0} |",
+            if threaded { "thread" } else { "inline" },
+            recv_buffer >> 10,
+            lost as f64 * 100.0 / (n * FRAME) as f64,
+            r.dropped,
+            sent.bytes as f64 * 8.0 / sent.elapsed.as_secs_f64() / 1e6,
+        );
     }
 }
