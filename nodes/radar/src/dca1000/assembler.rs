@@ -9,11 +9,12 @@
 //!   lost packets, zero-filled, and the frames it touches are flagged incomplete;
 //! - **late**: behind, but by at most one frame: a reordered or duplicated packet of the
 //!   current stream, discarded;
-//! - **a break**: further ahead, further behind, or back at byte count 0. A real DCA1000
+//! - **a break**: further ahead, further behind, or new bytes at byte count 0 (a copy of
+//!   the first packet is merely late). A real DCA1000
 //!   breaks its stream only when it restarts (stop/start record, power blip), but one
 //!   corrupted or hostile datagram looks the same. So a break is held, and decided by the
-//!   next packet: if that one continues the held packet, the stream really jumped and the
-//!   assembler resyncs on it; if the old stream goes on instead, the held packet was stray
+//!   next packet: if that one carries exactly the bytes after the held packet, the stream
+//!   really jumped and the assembler resyncs on it; if the old stream goes on instead, the held packet was stray
 //!   and is discarded, and no frame of the old stream is lost to it.
 //!
 //! On a resync the partly filled frame is abandoned (counted) and the frame boundary is
@@ -28,8 +29,9 @@
 //! frame the next index, whether it was received, zero-filled or follows a resync. Across a
 //! resync they therefore keep counting on instead of following the new stream's byte count.
 //!
-//! Every datagram is counted exactly once, in [`CaptureStats`], and every payload byte
-//! received either lands in a frame or is counted as discarded.
+//! Every datagram is counted in [`CaptureStats`] as placed or discarded for a reason, and
+//! every payload byte received either lands in a frame or is counted as discarded; only a
+//! break still held when the capture ends is neither.
 
 use super::parse_data_packet;
 
@@ -74,6 +76,8 @@ pub struct CaptureStats {
     pub frames_incomplete: u64,
     /// Resyncs on a byte count that jumped ahead by more than [`MAX_FILL_FRAMES`] frames.
     pub jumps: u64,
+    /// Bytes the byte count skipped at those jumps: lost, or never sent at all.
+    pub jumped_bytes: u64,
     /// Resyncs on a byte count that went back: the card restarted its stream.
     pub restarts: u64,
     /// Partly filled frames abandoned at a resync.
@@ -239,6 +243,7 @@ impl Assembler {
             self.anchor(held.offset / fb * fb, held.time_ns);
         } else {
             self.stats.jumps += 1;
+            self.stats.jumped_bytes += held.offset - self.next;
             self.anchor(held.offset.div_ceil(fb) * fb, held.time_ns);
             // Expect the tail before the boundary, so that its packets are not taken as late.
             self.next = held.offset;

@@ -82,9 +82,10 @@ fn warnings(was: &Counts, now: &Counts) -> Vec<String> {
     }
     if b.jumps > a.jumps {
         out.push(format!(
-            "the byte count jumped more than {MAX_FILL_FRAMES} frames ahead {} time(s) \
-             ({} in all): resynced at the next frame boundary",
+            "the byte count jumped more than {MAX_FILL_FRAMES} frames ahead {} time(s), \
+             skipping {} bytes ({} in all): resynced at the next frame boundary",
             b.jumps - a.jumps,
+            b.jumped_bytes - a.jumped_bytes,
             b.jumps
         ));
     }
