@@ -380,3 +380,29 @@ fn loss_rate_inline_and_with_the_receive_thread() {
         );
     }
 }
+
+#[test]
+fn a_full_channel_costs_counted_drops_and_the_receive_thread_stops_promptly() {
+    let socket = bind_data_socket("127.0.0.1:0".parse().unwrap(), 1 << 20).unwrap();
+    let addr = socket.local_addr().unwrap();
+    let mut datagrams = Datagrams::threaded(socket, 8).unwrap();
+    let card = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for i in 0..100u8 {
+        card.send_to(&[i; 100], addr).unwrap();
+    }
+    // Nobody reads meanwhile: the thread takes all 100 off the socket, 8 fit the channel.
+    std::thread::sleep(Duration::from_millis(300));
+    let mut got = vec![];
+    while let Some((d, _)) = datagrams.recv().unwrap() {
+        got.push(d[0]);
+    }
+    assert_eq!(got, (0..8).collect::<Vec<u8>>());
+    assert_eq!(datagrams.dropped(), 92);
+    let t = Instant::now();
+    drop(datagrams);
+    assert!(
+        t.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t.elapsed()
+    );
+}
