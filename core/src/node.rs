@@ -477,6 +477,13 @@ impl NodeContext {
         }
     }
 
+    /// The first frame id for a source that numbers its own frames (a live capture): 0 on
+    /// a first start, else the one after the last frame an earlier incarnation sent, so
+    /// frame ids never go backwards or repeat across restarts.
+    pub fn first_frame_id(&self) -> u64 {
+        self.resume_point().map_or(0, |(next, _)| next)
+    }
+
     /// Whether any consumer of this node's outputs is lossless (back-pressure).
     fn has_lossless_consumer(&self) -> bool {
         self.spec().outputs.keys().any(|out| {

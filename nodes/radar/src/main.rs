@@ -345,8 +345,10 @@ fn run_capture(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
     let mut words = vec![0i16; l * t * r * 2 * n];
-    // Frame ids are the assembler's indices counted from the first frame published; those
-    // never go backwards or repeat, across lost packets and resyncs alike.
+    // Frame ids are the assembler's indices counted from the first frame published, after
+    // the last id an earlier incarnation sent: they never go backwards or repeat, across
+    // lost packets, resyncs and restarts alike.
+    let resume = ctx.first_frame_id();
     let mut first: Option<u64> = None;
     let mut published = 0u64;
     let mut monitor = Monitor::new(Instant::now());
@@ -374,7 +376,7 @@ fn run_capture(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
                 *o = i16::from_le_bytes([b[0], b[1]]);
             }
             let meta = FrameMeta {
-                frame_id: f.index - base,
+                frame_id: resume + f.index - base,
                 acq_time_ns: f.time_ns,
                 flags: if f.complete { 0 } else { flags::INCOMPLETE },
             };
