@@ -6,6 +6,7 @@
 use crate::graph::spec::{DTypeSet, Dim};
 use crate::tensor::DType;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Contract {
@@ -20,6 +21,10 @@ pub struct Contract {
     #[serde(default)]
     pub any_outputs: bool,
     pub params: Vec<ParamContract>,
+    /// The node checks the files its params name (models, …) when asked `--validate`
+    /// ([`crate::entry::run_node_validated`]); `gradeflow check` asks it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub validates: bool,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -58,6 +63,23 @@ pub struct ParamContract {
     pub required: bool,
     pub default: Option<serde_json::Value>,
     pub help: String,
+    /// Smallest accepted value of a number, or of every number in an array.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<Bound>,
+    /// Largest accepted value of a number, or of every number in an array.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<Bound>,
+    /// NaN and ±inf are refused unless a param says it means something by them.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub non_finite: bool,
+}
+
+/// One end of a param's numeric range.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bound {
+    pub value: f64,
+    /// Whether `value` itself is accepted.
+    pub inclusive: bool,
 }
 
 impl Contract {
@@ -70,6 +92,7 @@ impl Contract {
             any_inputs: false,
             any_outputs: false,
             params: vec![],
+            validates: false,
         }
     }
 
@@ -162,6 +185,9 @@ impl ParamContract {
             required: false,
             default: None,
             help: String::new(),
+            min: None,
+            max: None,
+            non_finite: false,
         }
     }
     pub fn int(name: &str) -> Self {
@@ -201,8 +227,55 @@ impl ParamContract {
         self
     }
 
+    /// Accept values ≥ `v`.
+    pub fn min(mut self, v: f64) -> Self {
+        self.min = Some(Bound {
+            value: v,
+            inclusive: true,
+        });
+        self
+    }
+
+    /// Accept values > `v`.
+    pub fn above(mut self, v: f64) -> Self {
+        self.min = Some(Bound {
+            value: v,
+            inclusive: false,
+        });
+        self
+    }
+
+    /// Accept values ≤ `v`.
+    pub fn max(mut self, v: f64) -> Self {
+        self.max = Some(Bound {
+            value: v,
+            inclusive: true,
+        });
+        self
+    }
+
+    /// Accept values < `v`.
+    pub fn below(mut self, v: f64) -> Self {
+        self.max = Some(Bound {
+            value: v,
+            inclusive: false,
+        });
+        self
+    }
+
+    /// Accept values in `[min, max]`.
+    pub fn range(self, min: f64, max: f64) -> Self {
+        self.min(min).max(max)
+    }
+
+    /// Accept NaN and ±inf (a float param that gives them a meaning).
+    pub fn allow_non_finite(mut self) -> Self {
+        self.non_finite = true;
+        self
+    }
+
     /// Whether a TOML value has this param's kind (ints are accepted as floats).
-    pub fn accepts(&self, v: &toml::Value) -> bool {
+    fn accepts(&self, v: &toml::Value) -> bool {
         use toml::Value as V;
         matches!(
             (self.kind, v),
@@ -213,5 +286,183 @@ impl ParamContract {
                 | (ParamKind::Array, V::Array(_))
                 | (ParamKind::Table, V::Table(_))
         )
+    }
+
+    /// Why a graph's value for this param is refused, if it is: its kind, then its range
+    /// and finiteness. `gradeflow check` and the node at start both ask this.
+    pub fn validate(&self, v: &toml::Value) -> Result<(), String> {
+        if !self.accepts(v) {
+            return Err(format!("expected {:?}, got {}", self.kind, v.type_str()));
+        }
+        match v {
+            toml::Value::Array(items) => items.iter().enumerate().try_for_each(|(i, x)| {
+                self.check_number(x)
+                    .map_err(|why| format!("element {i}: {why}"))
+            }),
+            x => self.check_number(x),
+        }
+    }
+
+    fn check_number(&self, v: &toml::Value) -> Result<(), String> {
+        let x = match v {
+            toml::Value::Integer(i) => *i as f64,
+            toml::Value::Float(f) => *f,
+            _ => return Ok(()),
+        };
+        if !x.is_finite() {
+            return if self.non_finite {
+                Ok(())
+            } else {
+                Err(format!("must be a finite number, got {x}"))
+            };
+        }
+        let low = self
+            .min
+            .is_some_and(|b| x < b.value || (!b.inclusive && x == b.value));
+        let high = self
+            .max
+            .is_some_and(|b| x > b.value || (!b.inclusive && x == b.value));
+        if low || high {
+            return Err(format!("must be {}, got {x}", self.range_text()));
+        }
+        Ok(())
+    }
+
+    /// `≥ 0`, `> 0 and ≤ 1`, … as a diagnostic says it.
+    fn range_text(&self) -> String {
+        let lo = self.min.map(|b| {
+            let op = if b.inclusive { "≥" } else { ">" };
+            format!("{op} {}", b.value)
+        });
+        let hi = self.max.map(|b| {
+            let op = if b.inclusive { "≤" } else { "<" };
+            format!("{op} {}", b.value)
+        });
+        match (lo, hi) {
+            (Some(l), Some(h)) => format!("{l} and {h}"),
+            (Some(x), None) | (None, Some(x)) => x,
+            (None, None) => "in range".into(),
+        }
+    }
+}
+
+/// Why a node refuses its graph entry, found by its validation hook.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Refusal {
+    /// The offending key within the node's entry (`params.model`, `inputs.guidance`), so
+    /// `gradeflow check` can point at its line; `None` for the entry as a whole.
+    pub key: Option<String>,
+    pub message: String,
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.key {
+            Some(k) => write!(f, "{k}: {}", self.message),
+            None => f.write_str(&self.message),
+        }
+    }
+}
+
+impl std::error::Error for Refusal {}
+
+impl Refusal {
+    pub fn param(name: &str, message: impl Into<String>) -> Refusal {
+        Refusal {
+            key: Some(format!("params.{name}")),
+            message: message.into(),
+        }
+    }
+
+    pub fn input(name: &str, message: impl Into<String>) -> Refusal {
+        Refusal {
+            key: Some(format!("inputs.{name}")),
+            message: message.into(),
+        }
+    }
+
+    pub fn output(name: &str, message: impl Into<String>) -> Refusal {
+        Refusal {
+            key: Some(format!("outputs.{name}")),
+            message: message.into(),
+        }
+    }
+}
+
+/// One tensor inside a port's flat tensor, which several named tensors are packed into.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Part {
+    pub name: String,
+    pub shape: Vec<usize>,
+}
+
+impl std::fmt::Display for Part {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} {:?}", self.name, self.shape)
+    }
+}
+
+/// What a node answers to `--validate`: its verdict, and how it packs or unpacks tensors
+/// on its ports, which `gradeflow check` compares across every edge.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Validation {
+    pub refusal: Option<Refusal>,
+    /// Input name → the parts the node splits it into, in order.
+    #[serde(default)]
+    pub inputs: BTreeMap<String, Vec<Part>>,
+    /// Output name → the parts the node packs into it, in order.
+    #[serde(default)]
+    pub outputs: BTreeMap<String, Vec<Part>>,
+}
+
+/// Why a consumer that unpacks `want` cannot read what a producer packs as `got`, naming
+/// the first part that differs in name, shape or place.
+pub fn compare_parts(got: &[Part], want: &[Part]) -> Result<(), String> {
+    let list = |p: &[Part]| {
+        p.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let first_difference = got
+        .iter()
+        .zip(want)
+        .position(|(g, w)| g != w)
+        .or((got.len() != want.len()).then(|| got.len().min(want.len())));
+    match first_difference {
+        None => Ok(()),
+        Some(i) => Err(format!(
+            "part {i} differs: the producer packs [{}], this node unpacks [{}]",
+            list(got),
+            list(want)
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ParamContract;
+    use toml::Value;
+
+    #[test]
+    fn ranges_are_inclusive_or_exclusive_and_floats_must_be_finite() {
+        let rate = ParamContract::float("rate_hz").min(0.0);
+        assert!(rate.validate(&Value::Float(0.0)).is_ok());
+        assert!(rate.validate(&Value::Integer(3)).is_ok());
+        assert!(rate.validate(&Value::Float(-10.0)).is_err());
+        assert!(rate.validate(&Value::Float(f64::NAN)).is_err());
+        assert!(rate.validate(&Value::Float(f64::INFINITY)).is_err());
+        let p = ParamContract::float("p").above(0.0).below(1.0);
+        assert!(p.validate(&Value::Float(0.0)).is_err());
+        assert!(p.validate(&Value::Float(0.5)).is_ok());
+        assert!(p.validate(&Value::Float(1.0)).is_err());
+        let any = ParamContract::float("x").allow_non_finite();
+        assert!(any.validate(&Value::Float(f64::NAN)).is_ok());
+        let dims = ParamContract::array("shape").min(1.0);
+        let shape = |d: &[i64]| Value::Array(d.iter().map(|&x| Value::Integer(x)).collect());
+        assert!(dims.validate(&shape(&[4, 1])).is_ok());
+        let err = dims.validate(&shape(&[4, -1])).unwrap_err();
+        assert!(err.contains("element 1"), "{err}");
+        assert!(rate.validate(&Value::String("fast".into())).is_err());
     }
 }

@@ -5,11 +5,13 @@
 //! - [`contract`]: what a node accepts and produces.
 //! - [`transport`]: iceoryx2 services derived from the graph.
 //! - [`node`]: the SDK node authors write against.
+//! - [`entry`]: a node's graph entry read without starting it, and its validation hook.
 //! - [`supervisor`]: starts, watches and restarts node processes.
 //! - [`wire`]: the tensor message as bytes, for recordings and links between hosts.
 
 pub mod align;
 pub mod contract;
+pub mod entry;
 pub mod error;
 pub mod graph;
 pub mod logging;
@@ -24,7 +26,8 @@ pub use error::{Error, Result};
 
 /// What a node author needs.
 pub mod prelude {
-    pub use crate::contract::{Contract, ParamContract, PortContract};
+    pub use crate::contract::{Contract, ParamContract, Part, PortContract, Refusal};
+    pub use crate::entry::{NodeEntry, run_node_validated};
     pub use crate::error::{Error, Result};
     pub use crate::graph::Dim;
     pub use crate::node::{

@@ -29,6 +29,7 @@
 
 use crate::align::{Aligned, Aligner, Drops};
 use crate::contract::Contract;
+use crate::entry::NodeEntry;
 use crate::error::{Error, Result};
 use crate::graph::{
     Dim, Graph, InputTable, NodeSpec, OutputSpec, Overflow, WakeMode, check, split_port,
@@ -322,32 +323,26 @@ impl NodeContext {
             .expect("index checked at start")
     }
 
+    /// This node's graph entry with its contract, as a validation hook reads it.
+    pub fn entry(&self) -> NodeEntry<'_> {
+        NodeEntry::new(&self.graph, self.spec(), &self.contract)
+    }
+
     /// The declared output that input `name` is connected to (`None` when unconnected), so
     /// a node can check what it will receive against its model before the first frame.
     pub fn upstream(&self, name: &str) -> Option<&OutputSpec> {
-        let input = self.spec().inputs.get(name)?.get_ref();
-        let from = input.0.from.as_ref()?;
-        let (node, output) = split_port(from.get_ref())?;
-        self.graph.output(node, output)
+        self.entry().upstream(name)
     }
 
     /// Refuse to start unless input `name`'s producer declares exactly `want` (when it is
     /// connected): a model node calls this with its model's shape before the first frame.
     pub fn expect_input_shape(&self, name: &str, want: &[usize]) -> Result<()> {
-        match self.upstream(name) {
-            Some(spec) => expect_shape(&format!("input `{name}`"), spec, want),
-            None => Ok(()),
-        }
+        Ok(self.entry().expect_input_shape(name, want)?)
     }
 
     /// Refuse to start unless this node's output `name` is declared exactly `want`.
     pub fn expect_output_shape(&self, name: &str, want: &[usize]) -> Result<()> {
-        let spec = self
-            .spec()
-            .outputs
-            .get(name)
-            .ok_or_else(|| Error::Port(format!("no output `{name}` in the graph")))?;
-        expect_shape(&format!("output `{name}`"), spec.get_ref(), want)
+        Ok(self.entry().expect_output_shape(name, want)?)
     }
 
     /// Arguments from the graph's `args` (and the command line) not consumed by the SDK.
@@ -367,25 +362,7 @@ impl NodeContext {
 
     /// A param from the graph, else the contract's default.
     pub fn param<T: DeserializeOwned>(&self, name: &str) -> Result<T> {
-        let err = |message: String| Error::Param {
-            name: name.into(),
-            message,
-        };
-        if let Some(v) = self.spec().params.get(name) {
-            return v
-                .get_ref()
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| err(e.message().to_string()));
-        }
-        match self
-            .contract
-            .find_param(name)
-            .and_then(|p| p.default.clone())
-        {
-            Some(v) => serde_json::from_value(v).map_err(|e| err(e.to_string())),
-            None => Err(err("not set in the graph and without a default".into())),
-        }
+        self.entry().param(name)
     }
 
     /// Whether the node should keep going (no SIGINT/SIGTERM).
@@ -973,9 +950,7 @@ fn check_shape(name: &str, spec: &OutputSpec, shape: &[u64]) -> Result<usize> {
             Dim::Fixed(v) => v == s,
             Dim::Symbol(_) => true,
         });
-    let bytes = shape.iter().try_fold(spec.dtype.size(), |n, &d| {
-        n.checked_mul(usize::try_from(d).ok()?)
-    });
+    let bytes = spec.dtype.payload_bytes(shape).ok();
     match (fits, bytes) {
         (true, Some(b)) if spec.max_bytes.is_none_or(|m| b <= m) => Ok(b),
         _ => Err(Error::Port(format!(
@@ -1382,20 +1357,4 @@ impl InputSet {
             .zip(&self.items)
             .filter_map(|(n, r)| r.as_ref().map(|r| (n.as_str(), r)))
     }
-}
-
-fn expect_shape(what: &str, spec: &OutputSpec, want: &[usize]) -> Result<()> {
-    let fits = spec.shape.len() == want.len()
-        && spec
-            .shape
-            .iter()
-            .zip(want)
-            .all(|(d, &w)| matches!(d, Dim::Fixed(v) if *v as usize == w));
-    if fits {
-        return Ok(());
-    }
-    Err(Error::Contract(format!(
-        "{what} is declared {} in the graph; the model takes {want:?}",
-        crate::graph::spec::shape_to_string(&spec.shape)
-    )))
 }

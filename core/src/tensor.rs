@@ -11,6 +11,25 @@ pub const HEADER_VERSION: u16 = 1;
 pub const MAX_RANK: usize = 6;
 /// Payloads are aligned for the widest SIMD loads (AVX-512) and cache lines.
 pub const PAYLOAD_ALIGN: usize = 64;
+/// Largest payload one sample may carry. A port's shared-memory segment holds every sample
+/// its queues and borrows may keep at once, so anything larger could not be allocated.
+pub const MAX_PAYLOAD_BYTES: usize = 1 << 32;
+
+/// Why a shape cannot be a sample's payload.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PayloadSizeError {
+    #[error("{dims:?} × {dtype} overflows a byte count")]
+    Overflow { dims: Vec<u64>, dtype: DType },
+    #[error(
+        "{dims:?} × {dtype} is {bytes} bytes, more than the {max} a sample may hold",
+        max = MAX_PAYLOAD_BYTES
+    )]
+    TooLarge {
+        dims: Vec<u64>,
+        dtype: DType,
+        bytes: usize,
+    },
+}
 
 /// Header flags. Downstream nodes OR the flags of their inputs into their outputs.
 pub mod flags {
@@ -53,6 +72,27 @@ impl DType {
         DType::F64,
         DType::C32,
     ];
+
+    /// Payload bytes of a tensor of this dtype with extents `dims`, in checked arithmetic:
+    /// graph checks, port set-up and publishing all size payloads here, so a shape that
+    /// `gradeflow check` accepts is one that the ports can carry.
+    pub fn payload_bytes(self, dims: &[u64]) -> Result<usize, PayloadSizeError> {
+        let bytes = dims
+            .iter()
+            .try_fold(self.size(), |n, &d| n.checked_mul(usize::try_from(d).ok()?))
+            .ok_or_else(|| PayloadSizeError::Overflow {
+                dims: dims.to_vec(),
+                dtype: self,
+            })?;
+        if bytes > MAX_PAYLOAD_BYTES {
+            return Err(PayloadSizeError::TooLarge {
+                dims: dims.to_vec(),
+                dtype: self,
+                bytes,
+            });
+        }
+        Ok(bytes)
+    }
 
     /// Size of one element in bytes.
     pub fn size(self) -> usize {
@@ -169,10 +209,10 @@ impl TensorHeader {
         self.shape().iter().try_fold(1u64, |n, &d| n.checked_mul(d))
     }
 
-    /// Payload size the header describes, or `None` for an unknown dtype or an overflow.
+    /// Payload size the header describes, or `None` for an unknown dtype or a size no
+    /// sample may have.
     pub fn payload_bytes(&self) -> Option<usize> {
-        let n = usize::try_from(self.elements()?).ok()?;
-        n.checked_mul(self.dtype()?.size())
+        self.dtype()?.payload_bytes(self.shape()).ok()
     }
 
     pub fn is_end_of_stream(&self) -> bool {

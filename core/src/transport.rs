@@ -94,7 +94,10 @@ impl EdgeConfig {
             .max()
             .unwrap_or(1)
             .max(1);
-        let (max_bytes, growable) = match (spec.fixed_bytes(), spec.max_bytes) {
+        let fixed = spec
+            .fixed_bytes()
+            .map_err(|e| Error::Port(format!("output {node}/{output}: {e}")))?;
+        let (max_bytes, growable) = match (fixed, spec.max_bytes) {
             (Some(b), _) => (b, false),
             (None, Some(m)) => (m, false),
             (None, None) => (DYNAMIC_INITIAL_BYTES, true),

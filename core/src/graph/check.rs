@@ -1,16 +1,18 @@
 //! Graph validation, in two passes:
 //! - [`check_structure`] needs only the file: ids, connections, cycles, port dtype/shape.
 //! - [`check_environment`] also resolves executables and asks each for its [`Contract`],
-//!   then checks params, required inputs, model files and port types against it.
+//!   then checks params (kinds, ranges), required inputs, files and port types against it,
+//!   and lets validating nodes check their model files ([`super::validation`]).
 
 use super::diag::Reporter;
+use super::exec::query_contract;
+pub use super::exec::resolve_exec;
 use super::spec::{DTypeSet, Dim, NodeSpec, OutputSpec, shape_to_string};
 use super::{Diagnostics, Graph, split_port};
 use crate::contract::{Contract, ParamKind};
-use crate::tensor::{DType, MAX_RANK};
-use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+use crate::tensor::{DType, MAX_PAYLOAD_BYTES, MAX_RANK};
+use std::collections::HashMap;
+use std::path::PathBuf;
 
 /// Environment variables the supervisor sets; a graph may not override them.
 pub const RESERVED_ENV_PREFIX: &str = "GRADEFLOW_";
@@ -227,13 +229,22 @@ fn check_output(
             _ => {}
         }
     }
-    if let (Some(fixed), Some(max)) = (out.fixed_bytes(), out.max_bytes)
-        && max < fixed
+    match (out.fixed_bytes(), out.max_bytes) {
+        (Err(e), _) => rep.error(span.clone(), format!("{key}.shape"), e.to_string()),
+        (Ok(Some(fixed)), Some(max)) if max < fixed => rep.error(
+            span.clone(),
+            format!("{key}.max_bytes"),
+            format!("max_bytes ({max}) is smaller than the fixed shape needs ({fixed})"),
+        ),
+        _ => {}
+    }
+    if let Some(max) = out.max_bytes
+        && max > MAX_PAYLOAD_BYTES
     {
         rep.error(
             span,
             format!("{key}.max_bytes"),
-            format!("max_bytes ({max}) is smaller than the fixed shape needs ({fixed})"),
+            format!("max_bytes ({max}) is more than the {MAX_PAYLOAD_BYTES} a sample may hold"),
         );
     }
 }
@@ -387,13 +398,12 @@ fn check_cycles(graph: &Graph, rep: &mut Reporter) {
         }
     }
     if petgraph::algo::toposort(&g, None).is_err() {
-        let position = |id: &str| graph.nodes().position(|n| n.id.get_ref() == id);
         for mut scc in petgraph::algo::tarjan_scc(&g) {
             if scc.len() == 1 && !g.contains_edge(scc[0], scc[0]) {
                 continue;
             }
             // Report at the cycle's first node in the file, members in file order.
-            scc.sort_by_key(|id| position(id));
+            scc.sort_by_key(|id| graph.position(id));
             let first = graph.node(scc[0]).expect("known node");
             rep.error(
                 first.id.span(),
@@ -408,129 +418,45 @@ fn check_cycles(graph: &Graph, rep: &mut Reporter) {
     }
 }
 
-/// Where a node's executable lives: a path relative to the graph file when `exec` contains
-/// `/`, else a workspace binary next to the running binary, else a program on `PATH`.
-pub fn resolve_exec(graph: &Graph, exec: &str) -> Result<PathBuf, String> {
-    if exec.contains('/') {
-        let p = graph.dir().join(exec);
-        return if is_executable(&p) {
-            Ok(p)
-        } else {
-            Err(format!(
-                "executable {} not found or not executable",
-                p.display()
-            ))
-        };
-    }
-    let mut dirs = bin_dirs();
-    if let Some(path) = std::env::var_os("PATH") {
-        dirs.extend(std::env::split_paths(&path));
-    }
-    dirs.iter()
-        .map(|d| d.join(exec))
-        .find(|p| is_executable(p))
-        .ok_or_else(|| {
-            format!(
-                "executable {exec:?} not found next to this binary or on PATH \
-                 (build the workspace: cargo build --release --workspace)"
-            )
-        })
-}
-
-/// Directories holding workspace binaries: `$GRADEFLOW_BIN_DIR`, then the running binary's
-/// directory (and its parent when running from `target/*/deps`, as tests do).
-pub fn bin_dirs() -> Vec<PathBuf> {
-    let mut dirs = vec![];
-    if let Some(d) = std::env::var_os("GRADEFLOW_BIN_DIR") {
-        dirs.push(PathBuf::from(d));
-    }
-    if let Ok(exe) = std::env::current_exe()
-        && let Some(dir) = exe.parent()
-    {
-        dirs.push(dir.to_path_buf());
-        if dir.ends_with("deps")
-            && let Some(up) = dir.parent()
-        {
-            dirs.push(up.to_path_buf());
-        }
-    }
-    dirs
-}
-
-fn is_executable(p: &Path) -> bool {
-    use std::os::unix::fs::PermissionsExt;
-    p.metadata()
-        .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
-        .unwrap_or(false)
-}
-
-/// Ask an SDK node binary for its contract (`exe --contract`), with a timeout.
-pub fn query_contract(exe: &Path) -> Result<Contract, String> {
-    use std::process::{Command, Stdio};
-    let mut child = Command::new(exe)
-        .arg("--contract")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("cannot run {} --contract: {e}", exe.display()))?;
-    let deadline = std::time::Instant::now() + Duration::from_secs(5);
-    loop {
-        match child.try_wait() {
-            Ok(Some(_)) => break,
-            Ok(None) if std::time::Instant::now() < deadline => {
-                std::thread::sleep(Duration::from_millis(5))
-            }
-            _ => {
-                let _ = child.kill();
-                let _ = child.wait();
-                return Err(format!(
-                    "{} --contract did not answer within 5 s (set `contract = false` for non-SDK executables)",
-                    exe.display()
-                ));
-            }
-        }
-    }
-    let out = child.wait_with_output().map_err(|e| e.to_string())?;
-    if !out.status.success() {
-        return Err(format!(
-            "{} --contract failed ({}): {} (set `contract = false` for non-SDK executables)",
-            exe.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
-    }
-    serde_json::from_slice(&out.stdout).map_err(|e| {
-        format!(
-            "{} --contract printed an invalid contract: {e}",
-            exe.display()
-        )
-    })
-}
-
-/// Resolve every executable and check every node against its contract.
+/// Resolve every executable and check every node against its contract, then let the
+/// nodes that validate their files (models, …) check them, and compare how tensors packed
+/// on an edge are laid out at both ends.
 pub fn check_environment(graph: &Graph) -> Diagnostics {
     let mut rep = graph.reporter();
-    let mut contracts = BTreeMap::new();
-    for node in &graph.spec.node {
-        let n = node.get_ref();
+    // One lookup and one `--contract` per distinct executable, not per node: a large graph
+    // repeats a few kinds of node many times.
+    let mut resolved: HashMap<&str, Result<PathBuf, String>> = HashMap::new();
+    let mut asked: HashMap<PathBuf, Result<Contract, String>> = HashMap::new();
+    let mut validating = vec![];
+    for n in graph.nodes() {
         let id = n.id.get_ref();
-        match resolve_exec(graph, n.exec.get_ref()) {
-            Err(msg) => rep.error(n.exec.span(), format!("node.{id}.exec"), msg),
-            Ok(exe) if n.contract => match query_contract(&exe) {
-                Ok(c) => {
-                    contracts.insert(id.clone(), c);
+        let exe = resolved
+            .entry(n.exec.get_ref())
+            .or_insert_with(|| resolve_exec(graph, n.exec.get_ref()));
+        let exe = match exe {
+            Err(msg) => {
+                rep.error(n.exec.span(), format!("node.{id}.exec"), msg.clone());
+                continue;
+            }
+            Ok(_) if !n.contract => continue,
+            Ok(exe) => exe,
+        };
+        let contract = asked
+            .entry(exe.clone())
+            .or_insert_with(|| query_contract(exe));
+        match contract {
+            Ok(c) => {
+                let before = rep.out.0.len();
+                check_contract(graph, n, c, &mut rep);
+                // A node whose entry is already wrong would only repeat it.
+                if c.validates && rep.out.0.len() == before {
+                    validating.push((n, exe.clone()));
                 }
-                Err(msg) => rep.error(n.exec.span(), format!("node.{id}.exec"), msg),
-            },
-            Ok(_) => {}
+            }
+            Err(msg) => rep.error(n.exec.span(), format!("node.{id}.exec"), msg.clone()),
         }
     }
-    for (id, contract) in &contracts {
-        if let Some(node) = graph.node(id) {
-            check_contract(graph, node, contract, &mut rep);
-        }
-    }
+    super::validation::check_validations(graph, &validating, &mut rep);
     rep.out
 }
 
@@ -553,12 +479,8 @@ pub fn check_contract(graph: &Graph, n: &NodeSpec, c: &Contract, rep: &mut Repor
             );
             continue;
         };
-        if !p.accepts(v.get_ref()) {
-            rep.error(
-                v.span(),
-                &pkey,
-                format!("expected {:?}, got {}", p.kind, v.get_ref().type_str()),
-            );
+        if let Err(why) = p.validate(v.get_ref()) {
+            rep.error(v.span(), &pkey, why);
         } else if p.kind == ParamKind::Path
             && let Some(file) = v.get_ref().as_str()
             && !graph.dir().join(file).exists()

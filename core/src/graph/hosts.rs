@@ -244,6 +244,7 @@ impl Graph {
             spec,
             warnings: self.warnings.clone(),
             host: Some(host.to_string()),
+            index: Default::default(),
         }
     }
 }

@@ -3,8 +3,10 @@
 pub mod check;
 pub mod diag;
 pub mod dot;
+pub mod exec;
 pub mod hosts;
 pub mod spec;
+pub mod validation;
 
 pub use diag::{Diagnostic, Diagnostics, Severity};
 pub use spec::{
@@ -13,7 +15,9 @@ pub use spec::{
 };
 
 use diag::Reporter;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 #[derive(Debug, thiserror::Error)]
 pub enum GraphError {
@@ -36,6 +40,9 @@ pub struct Graph {
     pub warnings: Diagnostics,
     /// For a multi-host graph, the host whose view this is ([`Graph::view_for`]).
     pub host: Option<String>,
+    /// Node id → position in `spec.node`, built on first lookup so that resolving every
+    /// edge of a large graph stays linear.
+    index: OnceLock<HashMap<String, usize>>,
 }
 
 /// One consumer of an output: the node, its input name, and the input's settings.
@@ -65,6 +72,7 @@ impl Graph {
             spec,
             warnings: Diagnostics::default(),
             host: None,
+            index: OnceLock::new(),
         };
         let diags = check::check_structure(&graph);
         if diags.has_errors() {
@@ -90,8 +98,21 @@ impl Graph {
         self.spec.node.iter().map(|n| n.get_ref())
     }
 
+    /// The node with this id (the first one, if the file repeats an id).
     pub fn node(&self, id: &str) -> Option<&NodeSpec> {
-        self.nodes().find(|n| n.id.get_ref() == id)
+        self.position(id).map(|i| self.spec.node[i].get_ref())
+    }
+
+    /// Where the node with this id is in the file's `[[node]]` list.
+    pub fn position(&self, id: &str) -> Option<usize> {
+        let index = self.index.get_or_init(|| {
+            let mut index = HashMap::with_capacity(self.spec.node.len());
+            for (i, n) in self.nodes().enumerate() {
+                index.entry(n.id.get_ref().clone()).or_insert(i);
+            }
+            index
+        });
+        index.get(id).copied()
     }
 
     pub fn output(&self, node: &str, output: &str) -> Option<&OutputSpec> {
@@ -143,20 +164,48 @@ fn parse_spec(path: &Path, source: &str) -> Result<GraphSpec, Diagnostics> {
         Ok(spec) => Ok(spec),
         Err(e) => {
             let span = e.inner().span().unwrap_or(0..0);
-            // Spanned<T> shows up in serde's path as a private field name.
-            let path = e
-                .path()
-                .to_string()
-                .replace("$__serde_spanned_private_value.", "");
-            let key = if path == "." {
-                key_at(source, span.start)
-            } else {
-                path
+            let message = e.inner().message();
+            let key = match serde_key(e.path(), message) {
+                Some(k) => k,
+                None => key_at(source, span.start),
             };
-            rep.error(span, key, e.inner().message());
+            rep.error(span, key, message);
             Err(rep.out)
         }
     }
+}
+
+/// The key of a deserialisation error as the file spells it (`node[0].exec`), or `None`
+/// at the top level. `Spanned<T>` shows up in serde's path as a private field, which is
+/// left out; a missing field is named, since the path stops at the table that lacks it.
+fn serde_key(path: &serde_path_to_error::Path, message: &str) -> Option<String> {
+    use serde_path_to_error::Segment;
+    let mut key = String::new();
+    for segment in path.iter() {
+        match segment {
+            Segment::Seq { index } => key.push_str(&format!("[{index}]")),
+            Segment::Map { key: k } | Segment::Enum { variant: k } => {
+                if k.starts_with("$__serde") {
+                    continue;
+                }
+                if !key.is_empty() {
+                    key.push('.');
+                }
+                key.push_str(k);
+            }
+            Segment::Unknown => {}
+        }
+    }
+    if let Some(field) = message
+        .strip_prefix("missing field `")
+        .and_then(|m| m.split('`').next())
+    {
+        if !key.is_empty() {
+            key.push('.');
+        }
+        key.push_str(field);
+    }
+    (!key.is_empty()).then_some(key)
 }
 
 /// Best-effort key name for a syntax error: the enclosing table header plus the key on that line.

@@ -1,7 +1,7 @@
 //! The graph file (`graph.toml`) as data. Fields that a diagnostic may point at keep their
 //! source span ([`Spanned`]), so every error can name its file, line and key.
 
-use crate::tensor::DType;
+use crate::tensor::{DType, PayloadSizeError};
 use serde::de::{self, Deserializer, MapAccess, Visitor};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -193,16 +193,17 @@ pub struct OutputSpec {
 }
 
 impl OutputSpec {
-    /// Payload bytes when the shape is fully concrete.
-    pub fn fixed_bytes(&self) -> Option<usize> {
-        let mut n = self.dtype.size();
+    /// Payload bytes when the shape is fully concrete (`Ok(None)` when it has symbols); a
+    /// shape no sample can carry is an error.
+    pub fn fixed_bytes(&self) -> Result<Option<usize>, PayloadSizeError> {
+        let mut dims = Vec::with_capacity(self.shape.len());
         for d in &self.shape {
             match d {
-                Dim::Fixed(v) => n = n.checked_mul(usize::try_from(*v).ok()?)?,
-                Dim::Symbol(_) => return None,
+                Dim::Fixed(v) => dims.push(*v),
+                Dim::Symbol(_) => return Ok(None),
             }
         }
-        Some(n)
+        self.dtype.payload_bytes(&dims).map(Some)
     }
 }
 

@@ -69,6 +69,8 @@ impl Format {
         }
         let small = spec
             .fixed_bytes()
+            .ok()
+            .flatten()
             .is_some_and(|b| b / spec.dtype.size() <= JSON_MAX_ELEMENTS);
         let document = spec.dtype == DType::U8 && matches!(spec.shape.as_slice(), [Dim::Symbol(_)]);
         if small || document {
@@ -84,6 +86,8 @@ impl Format {
             Format::RosImage | Format::Preview => image_kind_of(spec.dtype, &spec.shape).is_some(),
             Format::Json => spec
                 .fixed_bytes()
+                .ok()
+                .flatten()
                 .is_none_or(|b| b / spec.dtype.size() <= JSON_MAX_ELEMENTS),
         };
         (!ok).then(|| match self {

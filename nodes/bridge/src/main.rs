@@ -55,7 +55,7 @@ fn main() -> ExitCode {
             .help("rate limits per format (raw, image, preview, json) or per key suffix (\"diffusion/depth/preview\")"),
     )
     .param(
-        ParamContract::float("max_depth_m")
+        ParamContract::float("max_depth_m").above(0.0)
             .default(11.18)
             .help("far end of the depth preview colour map"),
     )

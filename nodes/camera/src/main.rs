@@ -30,33 +30,40 @@ fn main() -> ExitCode {
     .param(ParamContract::string("mode").default("sim").help("sim"))
     .param(
         ParamContract::float("rate_hz")
+            .min(0.0)
             .default(10.0)
             .help("frames per second"),
     )
     .param(
         ParamContract::int("building")
+            .min(0.0)
             .default(0)
             .help("building seed (use the radar's)"),
     )
     .param(
         ParamContract::float("scene_fps")
+            .above(0.0)
             .default(10.0)
             .help("scene time per frame id (use the radar's)"),
     )
-    .param(ParamContract::int("width").default(256))
-    .param(ParamContract::int("height").default(128))
+    .param(ParamContract::int("width").min(1.0).default(256))
+    .param(ParamContract::int("height").min(1.0).default(128))
     .param(
         ParamContract::float("hfov_deg")
+            .above(0.0)
+            .below(180.0)
             .default(90.0)
             .help("horizontal field of view"),
     )
     .param(
         ParamContract::float("max_depth")
+            .above(0.0)
             .default(11.18)
             .help("depth beyond this is invalid (the radar's range)"),
     )
     .param(
         ParamContract::float("max_beta")
+            .min(0.0)
             .default(0.32)
             .help("peak smoke extinction in 1/m; 0 = never smoky"),
     )
@@ -72,11 +79,13 @@ fn main() -> ExitCode {
     )
     .param(
         ParamContract::float("tolerance_ms")
+            .min(0.0)
             .default(50.0)
             .help("replay: largest radar–image time difference"),
     )
     .param(
         ParamContract::float("speed")
+            .min(0.0)
             .default(1.0)
             .help("replay: 1 = recorded speed, 0 = as fast as possible"),
     )

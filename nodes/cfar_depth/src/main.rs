@@ -27,28 +27,34 @@ fn main() -> ExitCode {
     )
     .param(
         ParamContract::array("train")
+            .min(0.0)
             .default([d.train.0, d.train.1])
             .help("training cells per side: [range, doppler]"),
     )
     .param(
         ParamContract::array("guard")
+            .min(0.0)
             .default([d.guard.0, d.guard.1])
             .help("guard cells per side: [range, doppler]"),
     )
     .param(
         ParamContract::array("threshold")
+            .above(0.0)
             .default([d.threshold.0, d.threshold.1])
             .help("power over noise: [range, doppler]"),
     )
-    .param(ParamContract::int("width").default(256))
-    .param(ParamContract::int("height").default(128))
+    .param(ParamContract::int("width").min(1.0).default(256))
+    .param(ParamContract::int("height").min(1.0).default(128))
     .param(
         ParamContract::float("hfov_deg")
+            .above(0.0)
+            .below(180.0)
             .default(90.0)
             .help("the camera's horizontal field of view"),
     )
     .param(
         ParamContract::int("splat")
+            .min(0.0)
             .default(2)
             .help("pixels each point covers around it"),
     )

@@ -33,16 +33,19 @@ fn main() -> ExitCode {
     )
     .param(
         ParamContract::int("start")
+            .min(0.0)
             .default(0)
             .help("first frame index"),
     )
     .param(
         ParamContract::int("frames")
+            .min(0.0)
             .default(0)
             .help("frames to replay (0: to the end)"),
     )
     .param(
         ParamContract::float("rate_hz")
+            .min(0.0)
             .default(0.0)
             .help("0: as fast as the consumers take them (use lossless inputs)"),
     )

@@ -7,7 +7,7 @@
 
 pub mod scheduler;
 
-use gradeflow_onnx::{Model, OnnxError, TensorSpec};
+use gradeflow_onnx::{Model, ModelFile, OnnxError, TensorSpec};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use scheduler::{Ddim, SchedulerConfig, SchedulerError};
@@ -94,10 +94,13 @@ pub struct Timing {
     pub decode: Duration,
 }
 
-pub struct DepthDiffusion {
-    encoder: Model,
-    decoder: Model,
-    unet: Model,
+/// The diffusion node's models with what was read from them: `M` is [`ModelFile`] once the
+/// files are read and checked ([`CheckedModels::read`], what `gradeflow check` asks), and
+/// [`Model`] once they are optimised to run ([`DepthDiffusion`]).
+pub struct Diffusion<M> {
+    encoder: M,
+    decoder: M,
+    unet: M,
     ddim: Ddim,
     normalization: DepthNormalization,
     depth: [usize; 2],
@@ -110,15 +113,19 @@ pub struct DepthDiffusion {
     zero_guidance: Vec<Vec<f32>>,
 }
 
-impl DepthDiffusion {
-    /// Load the models and check them against each other and the contract.
-    pub fn load(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
+pub type CheckedModels = Diffusion<ModelFile>;
+pub type DepthDiffusion = Diffusion<Model>;
+
+impl CheckedModels {
+    /// Read the files and check the models against each other and the contract, without
+    /// optimising them.
+    pub fn read(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
         let config = SchedulerConfig::from_file(&files.scheduler_config)?;
         let ddim = Ddim::new(config, steps)?;
         let normalization = DepthNormalization::from_file(&files.depth_normalization)?;
-        let encoder = Model::load(&files.vae_encoder)?;
-        let decoder = Model::load(&files.vae_decoder)?;
-        let unet = Model::load(&files.unet)?;
+        let encoder = ModelFile::read(&files.vae_encoder)?;
+        let decoder = ModelFile::read(&files.vae_decoder)?;
+        let unet = ModelFile::read(&files.unet)?;
 
         let input = encoder.expect_input("depth", &[Some(1), Some(1), None, None])?;
         let depth = [input.shape[2], input.shape[3]];
@@ -148,7 +155,7 @@ impl DepthDiffusion {
             }
         }
         let zero_guidance = guidance.iter().map(|(_, s)| vec![0.0; s.len()]).collect();
-        Ok(DepthDiffusion {
+        Ok(Diffusion {
             zero_guidance,
             sample_index: index("sample"),
             timestep_index: index("timestep"),
@@ -163,6 +170,25 @@ impl DepthDiffusion {
         })
     }
 
+    /// Optimise the models to run.
+    pub fn into_runnable(self) -> Result<DepthDiffusion, DiffusionError> {
+        Ok(Diffusion {
+            encoder: self.encoder.into_model()?,
+            decoder: self.decoder.into_model()?,
+            unet: self.unet.into_model()?,
+            ddim: self.ddim,
+            normalization: self.normalization,
+            depth: self.depth,
+            latent_len: self.latent_len,
+            sample_index: self.sample_index,
+            timestep_index: self.timestep_index,
+            guidance: self.guidance,
+            zero_guidance: self.zero_guidance,
+        })
+    }
+}
+
+impl<M> Diffusion<M> {
     /// `[H, W]` of the depth images in and out.
     pub fn depth_shape(&self) -> [usize; 2] {
         self.depth
@@ -180,6 +206,13 @@ impl DepthDiffusion {
 
     pub fn timesteps(&self) -> &[usize] {
         self.ddim.timesteps()
+    }
+}
+
+impl DepthDiffusion {
+    /// Read the models, check them against each other and the contract, and optimise them.
+    pub fn load(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
+        CheckedModels::read(files, steps)?.into_runnable()
     }
 
     /// Refine `radar_depth` (metres, `[H, W]`) into `out` (metres). `guidance` is the packed

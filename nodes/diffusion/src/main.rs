@@ -2,8 +2,30 @@
 //! of GRADE Stage 2, optionally guided by the RGB branch's residuals.
 
 use gradeflow_core::prelude::*;
-use gradeflow_diffusion::{DepthDiffusion, ModelFiles};
+use gradeflow_diffusion::{CheckedModels, ModelFiles};
 use std::process::ExitCode;
+
+/// The model directory read and checked against the contract and the graph's ports, with
+/// the steps and seed: what `gradeflow check` asks and the start runs. The U-Net's
+/// guidance inputs are declared as the parts of `guidance`, so the RGB branch must pack the
+/// same names and shapes in the same order.
+fn read_models(entry: &NodeEntry) -> Result<(CheckedModels, usize, u64), Refusal> {
+    let dir = entry.path_param("models")?;
+    let steps: usize = entry.param("steps")?;
+    let seed: u64 = entry.param("seed")?;
+    let checked = CheckedModels::read(&ModelFiles::in_dir(&dir), steps)
+        .map_err(|e| Refusal::param("models", e.to_string()))?;
+    let [h, w] = checked.depth_shape();
+    entry.expect_input_shape("radar_depth", &[h, w])?;
+    if entry.upstream("guidance").is_some() {
+        entry.expect_input_shape("guidance", &[checked.guidance_len()])?;
+        entry.unpacks_input(
+            "guidance",
+            checked.guidance_inputs().map(Part::from).collect(),
+        );
+    }
+    Ok((checked, steps, seed))
+}
 
 fn main() -> ExitCode {
     let contract = Contract::new(
@@ -15,9 +37,9 @@ fn main() -> ExitCode {
             .default("models/grade-sim")
             .help("directory with vae_encoder/vae_decoder/unet.onnx, scheduler_config.json, depth_normalization.json"),
     )
-    .param(ParamContract::int("steps").default(8).help("DDIM steps"))
+    .param(ParamContract::int("steps").min(1.0).default(8).help("DDIM steps"))
     .param(
-        ParamContract::int("seed")
+        ParamContract::int("seed").min(0.0)
             .default(0)
             .help("noise seed; each frame draws from (seed, frame id)"),
     )
@@ -32,18 +54,12 @@ fn main() -> ExitCode {
             .optional(),
     )
     .output(PortContract::new("depth").same_as("radar_depth"));
-    run_node(contract, |ctx| {
-        let dir = ctx.graph().dir().join(ctx.param::<String>("models")?);
-        let steps: usize = ctx.param("steps")?;
-        let seed: u64 = ctx.param("seed")?;
-        let mut diffusion = DepthDiffusion::load(&ModelFiles::in_dir(&dir), steps)
+    run_node_validated(contract, read_models, |ctx, (checked, steps, seed)| {
+        let mut diffusion = checked
+            .into_runnable()
             .map_err(|e| Error::Contract(e.to_string()))?;
         let [h, w] = diffusion.depth_shape();
-        ctx.expect_input_shape("radar_depth", &[h, w])?;
         let guided = ctx.upstream("guidance").is_some();
-        if guided {
-            ctx.expect_input_shape("guidance", &[diffusion.guidance_len()])?;
-        }
         tracing::info!(
             "{} DDIM steps at timesteps {:?}; {}",
             steps,

@@ -20,7 +20,7 @@ fn main() -> ExitCode {
             .help(&format!("unit-mean Hann window on {axis} before its FFT"))
     };
     let size = |name: &str, axis: &str| {
-        ParamContract::int(name).default(0).help(&format!(
+        ParamContract::int(name).default(0).min(0.0).help(&format!(
             "zero-pad {axis} to this many bins (0 = no padding)"
         ))
     };
@@ -43,6 +43,7 @@ fn main() -> ExitCode {
     .param(
         ParamContract::float("scale")
             .default(1e-3)
+            .above(0.0)
             .help("multiplies the magnitude channel"),
     )
     .input(PortContract::new("raw").dtype(DType::C32).shape(vec![
@@ -153,15 +154,10 @@ impl Fft {
 }
 
 fn config(ctx: &NodeContext) -> Result<Config> {
+    // The contract refuses negative sizes.
     let size = |name: &str| -> Result<Option<usize>> {
-        let v: i64 = ctx.param(name)?;
-        match v {
-            0 => Ok(None),
-            v => usize::try_from(v).map(Some).map_err(|_| Error::Param {
-                name: name.into(),
-                message: format!("{v} is negative (0 means no padding)"),
-            }),
-        }
+        let v: usize = ctx.param(name)?;
+        Ok((v != 0).then_some(v))
     };
     // One switch for both angle axes (on the unpadded 2-row elevation axis the window is
     // flat anyway: xwr's hanning(4)[1:-1] is [0.75, 0.75]).

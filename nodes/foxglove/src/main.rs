@@ -23,7 +23,7 @@ fn main() -> ExitCode {
             .default("127.0.0.1")
             .help("address to listen on (0.0.0.0 for other machines)"),
     )
-    .param(ParamContract::int("port").default(8765).help("TCP port"))
+    .param(ParamContract::int("port").range(0.0, 65535.0).default(8765).help("TCP port"))
     .param(
         ParamContract::table("views")
             .default(serde_json::json!({}))

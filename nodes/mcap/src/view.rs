@@ -108,7 +108,7 @@ pub fn auto_view(spec: &OutputSpec) -> Option<ViewKind> {
         Some((DType::U8, 3)) => return Some(ViewKind::CompressedImage(ImageFormat::Png)),
         _ => {}
     }
-    match spec.fixed_bytes() {
+    match spec.fixed_bytes().ok().flatten() {
         Some(b) if (b / spec.dtype.size()) as u64 <= JSON_MAX_ELEMENTS => {
             Some(ViewKind::Json { fields: vec![] })
         }
@@ -149,7 +149,7 @@ fn parse_item(port: &str, spec: &OutputSpec, item: &ViewItem) -> Result<Option<V
                 None => return bad("needs `intrinsics`: [fx, fy, cx, cy] or a port"),
             }
         }
-        "json" => match spec.fixed_bytes() {
+        "json" => match spec.fixed_bytes().ok().flatten() {
             Some(b) if (b / spec.dtype.size()) as u64 <= JSON_MAX_ELEMENTS => ViewKind::Json {
                 fields: table.map(|t| t.fields.clone()).unwrap_or_default(),
             },

@@ -36,16 +36,19 @@ fn main() -> ExitCode {
     .any_inputs()
     .param(
         ParamContract::float("max_depth_m")
+            .above(0.0)
             .default(11.18)
             .help("SSIM/GE normalise by [0, max]; a missing prediction pixel counts as max"),
     )
     .param(
         ParamContract::int("cloud_stride")
+            .min(1.0)
             .default(2)
             .help("CD and MHD back-project every n-th row and column"),
     )
     .param(
         ParamContract::float("clear_below_ir")
+            .min(0.0)
             .default(500.0)
             .help("IR readings below this are clear air (the simulator's baseline is 400)"),
     )

@@ -1,12 +1,14 @@
 //! ONNX models for gradeflow's learned nodes, run on tract.
 //!
-//! A [`Model`] is loaded once at node start-up: parsed, typed (every input and output gets a
-//! concrete name and shape), optimised and made runnable. Nodes then check it against their
-//! contract with [`Model::expect_input`] / [`Model::expect_output`], so a model that does not
-//! fit the graph is refused before the first frame, naming the file and the tensor.
+//! A [`ModelFile`] is a model parsed and typed (every input and output gets a concrete name
+//! and shape); nodes check it against their contract with [`Interface::expect_input`] /
+//! [`Interface::expect_output`], in `gradeflow check` (`--validate`) and again at start, so
+//! a model that does not fit the graph is refused before the first frame, naming the file
+//! and the tensor. At start it is then optimised into a runnable [`Model`].
 
 pub mod parity;
 
+use gradeflow_core::contract::{Part, Refusal};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
@@ -32,6 +34,13 @@ impl From<OnnxError> for gradeflow_core::Error {
     }
 }
 
+impl OnnxError {
+    /// The error as a refusal of the param that names the model file.
+    pub fn refusal(&self, param: &str) -> Refusal {
+        Refusal::param(param, self.to_string())
+    }
+}
+
 impl TensorSpec {
     pub fn len(&self) -> usize {
         self.shape.iter().product()
@@ -42,23 +51,60 @@ impl TensorSpec {
     }
 }
 
+/// A tensor as one part of a flat tensor that several are packed into.
+impl From<&TensorSpec> for Part {
+    fn from(s: &TensorSpec) -> Part {
+        Part {
+            name: s.name.clone(),
+            shape: s.shape.clone(),
+        }
+    }
+}
+
 impl fmt::Display for TensorSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "`{}` {:?}", self.name, self.shape)
     }
 }
 
-pub struct Model {
+/// A model's inputs and outputs, and the file they come from.
+pub struct Interface {
     path: PathBuf,
     inputs: Vec<TensorSpec>,
     outputs: Vec<TensorSpec>,
+}
+
+/// A model file parsed and typed, not yet optimised: enough to check it against a contract,
+/// fast enough for `gradeflow check` (see [`ModelFile::read`]).
+pub struct ModelFile {
+    interface: Interface,
+    typed: TypedModel,
+}
+
+/// A model ready to run.
+pub struct Model {
+    interface: Interface,
     state: TypedSimpleState,
 }
 
-impl Model {
-    /// Load, type and optimise an ONNX file. Every input and output must be float32 with a
-    /// fully known shape (the contract fixes batch 1).
-    pub fn load(path: &Path) -> Result<Model, OnnxError> {
+impl std::ops::Deref for ModelFile {
+    type Target = Interface;
+    fn deref(&self) -> &Interface {
+        &self.interface
+    }
+}
+
+impl std::ops::Deref for Model {
+    type Target = Interface;
+    fn deref(&self) -> &Interface {
+        &self.interface
+    }
+}
+
+impl ModelFile {
+    /// Parse and type an ONNX file. Every input and output must be float32 with a fully
+    /// known shape (the contract fixes batch 1). A truncated or non-ONNX file fails here.
+    pub fn read(path: &Path) -> Result<ModelFile, OnnxError> {
         let fail = |message: String| OnnxError {
             path: path.to_path_buf(),
             message,
@@ -105,19 +151,43 @@ impl Model {
                 spec(o, name)
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let state = typed
-            .into_optimized()
-            .and_then(|m| m.into_runnable())
-            .and_then(|plan| plan.spawn())
-            .map_err(|e| fail(format!("cannot optimise the model: {e:#}")))?;
-        Ok(Model {
-            path: path.to_path_buf(),
-            inputs,
-            outputs,
-            state,
+        Ok(ModelFile {
+            interface: Interface {
+                path: path.to_path_buf(),
+                inputs,
+                outputs,
+            },
+            typed,
         })
     }
 
+    /// Optimise the model and make it runnable (the slow part of loading).
+    pub fn into_model(self) -> Result<Model, OnnxError> {
+        let state = self
+            .typed
+            .into_optimized()
+            .and_then(|m| m.into_runnable())
+            .and_then(|plan| plan.spawn())
+            .map_err(|e| {
+                self.interface
+                    .error(format!("cannot optimise the model: {e:#}"))
+            })?;
+        Ok(Model {
+            interface: self.interface,
+            state,
+        })
+    }
+}
+
+impl Model {
+    /// Read, type and optimise an ONNX file ([`ModelFile::read`], then
+    /// [`ModelFile::into_model`]).
+    pub fn load(path: &Path) -> Result<Model, OnnxError> {
+        ModelFile::read(path)?.into_model()
+    }
+}
+
+impl Interface {
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -195,7 +265,9 @@ impl Model {
             message,
         }
     }
+}
 
+impl Model {
     /// Run on one float32 buffer per input, in the model's input order; returns the outputs
     /// in the model's output order.
     pub fn run(&mut self, inputs: &[&[f32]]) -> Result<Vec<Vec<f32>>, OnnxError> {

@@ -39,21 +39,25 @@ fn main() -> ExitCode {
         )
         .param(
             ParamContract::float("rate_hz")
+                .min(0.0)
                 .default(10.0)
                 .help("sim, and replay of .bin files: frames per second"),
         )
         .param(
             ParamContract::int("building")
+                .min(0.0)
                 .default(0)
                 .help("sim: building seed"),
         )
         .param(
             ParamContract::float("scene_fps")
+                .above(0.0)
                 .default(10.0)
                 .help("sim: scene time per frame id"),
         )
         .param(
             ParamContract::float("noise")
+                .min(0.0)
                 .default(SimParams::default().noise)
                 .help("sim: thermal noise per I/Q in ADC counts"),
         )
@@ -64,6 +68,7 @@ fn main() -> ExitCode {
         )
         .param(
             ParamContract::float("speed")
+                .min(0.0)
                 .default(1.0)
                 .help("replay: 1 = recorded speed, 0 = as fast as possible"),
         )
@@ -77,7 +82,11 @@ fn main() -> ExitCode {
                 .default("192.168.33.30")
                 .help("dca1000: host address"),
         )
-        .param(ParamContract::int("data_port").default(dca1000::DEFAULT_DATA_PORT as i64))
+        .param(
+            ParamContract::int("data_port")
+                .range(1.0, 65535.0)
+                .default(dca1000::DEFAULT_DATA_PORT as i64),
+        )
         .param(
             ParamContract::string("fpga")
                 .default("192.168.33.180")
@@ -85,11 +94,13 @@ fn main() -> ExitCode {
         )
         .param(
             ParamContract::int("config_port")
+                .range(1.0, 65535.0)
                 .default(dca1000::DEFAULT_CONFIG_PORT as i64)
                 .help("dca1000: the card's config port"),
         )
         .param(
             ParamContract::int("host_config_port")
+                .range(0.0, 65535.0)
                 .default(dca1000::DEFAULT_CONFIG_PORT as i64)
                 .help("dca1000: local port for config replies (0 = any)"),
         )
@@ -100,6 +111,7 @@ fn main() -> ExitCode {
         )
         .param(
             ParamContract::int("packet_delay_us")
+                .min(0.0)
                 .default(25)
                 .help("dca1000: delay between packets"),
         )

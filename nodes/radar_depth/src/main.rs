@@ -3,8 +3,24 @@
 //! `docs/models.md` (`spectrum` `[1, …spectrum shape]` → `depth` `[1, 1, H, W]`).
 
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::Model;
+use gradeflow_onnx::ModelFile;
 use std::process::ExitCode;
+
+/// The `model` param's file checked against the contract and the graph's ports, with the
+/// `[H, W]` of the depth it makes: what `gradeflow check` asks and the start runs.
+fn read_model(entry: &NodeEntry) -> Result<(ModelFile, Vec<u64>), Refusal> {
+    let file = ModelFile::read(&entry.path_param("model")?).map_err(|e| e.refusal("model"))?;
+    let input = file
+        .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])
+        .map_err(|e| e.refusal("model"))?;
+    let output = file
+        .expect_output("depth", &[Some(1), Some(1), None, None])
+        .map_err(|e| e.refusal("model"))?;
+    entry.expect_input_shape("spectrum", &input.shape[1..])?;
+    entry.expect_output_shape("depth", &output.shape[2..])?;
+    let shape = output.shape[2..].iter().map(|&d| d as u64).collect();
+    Ok((file, shape))
+}
 
 fn main() -> ExitCode {
     let contract = Contract::new(
@@ -22,18 +38,8 @@ fn main() -> ExitCode {
             .dtype(DType::F32)
             .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
     );
-    run_node(contract, |ctx| {
-        let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
-        let mut model = Model::load(&path)?;
-        let input = model
-            .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])?
-            .clone();
-        let output = model
-            .expect_output("depth", &[Some(1), Some(1), None, None])?
-            .clone();
-        ctx.expect_input_shape("spectrum", &input.shape[1..])?;
-        ctx.expect_output_shape("depth", &output.shape[2..])?;
-        let shape: Vec<u64> = output.shape[2..].iter().map(|&d| d as u64).collect();
+    run_node_validated(contract, read_model, |ctx, (model, shape)| {
+        let mut model = model.into_model()?;
         let out = ctx.output("depth")?;
         let mut inputs = ctx.inputs()?;
         let mut non_finite_frames = 0u64;

@@ -14,17 +14,18 @@ pub fn rgb_to_chw(rgb: &[u8], dst: &mut [f32]) {
 }
 
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::Model;
+use gradeflow_onnx::ModelFile;
 
-/// The node's `model` param loaded, with the `[H, W]` of its `rgb` `[1, 3, H, W]` input,
+/// The node's `model` param read, with the `[H, W]` of its `rgb` `[1, 3, H, W]` input,
 /// checked against the camera image the graph connects.
-pub fn load_rgb_model(ctx: &NodeContext) -> Result<(Model, [usize; 2])> {
-    let path = ctx.graph().dir().join(ctx.param::<String>("model")?);
-    let model = Model::load(&path)?;
-    let input = model.expect_input("rgb", &[Some(1), Some(3), None, None])?;
+pub fn read_rgb_model(entry: &NodeEntry) -> Result<(ModelFile, [usize; 2]), Refusal> {
+    let file = ModelFile::read(&entry.path_param("model")?).map_err(|e| e.refusal("model"))?;
+    let input = file
+        .expect_input("rgb", &[Some(1), Some(3), None, None])
+        .map_err(|e| e.refusal("model"))?;
     let size = [input.shape[2], input.shape[3]];
-    ctx.expect_input_shape("rgb", &[size[0], size[1], 3])?;
-    Ok((model, size))
+    entry.expect_input_shape("rgb", &[size[0], size[1], 3])?;
+    Ok((file, size))
 }
 
 #[cfg(test)]

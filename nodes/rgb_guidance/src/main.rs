@@ -5,8 +5,29 @@
 //! (the model's `guidance_*` outputs concatenated in order; `docs/models.md`).
 
 use gradeflow_core::prelude::*;
-use gradeflow_rgb_guidance::{load_rgb_model, rgb_to_chw};
+use gradeflow_onnx::ModelFile;
+use gradeflow_rgb_guidance::{read_rgb_model, rgb_to_chw};
 use std::process::ExitCode;
+
+/// The model checked against the contract, with its image size and the values `K` of the
+/// packed `features`, whose parts it declares so that `gradeflow check` and the diffusion
+/// node can compare them with the U-Net's guidance inputs.
+fn read_guidance_model(entry: &NodeEntry) -> Result<(ModelFile, [usize; 2], usize), Refusal> {
+    let (model, size) = read_rgb_model(entry)?;
+    if let Some(bad) = model
+        .outputs()
+        .iter()
+        .find(|o| !o.name.starts_with("guidance_"))
+    {
+        return Err(model
+            .error(format!("output {bad} is not a `guidance_*` tensor"))
+            .refusal("model"));
+    }
+    let k: usize = model.outputs().iter().map(|o| o.len()).sum();
+    entry.expect_output_shape("features", &[k])?;
+    entry.packs_output("features", model.outputs().iter().map(Part::from).collect());
+    Ok((model, size, k))
+}
 
 fn main() -> ExitCode {
     let contract = Contract::new(
@@ -28,19 +49,8 @@ fn main() -> ExitCode {
             .dtype(DType::F32)
             .shape(vec![Dim::Symbol("K".into())]),
     );
-    run_node(contract, |ctx| {
-        let (mut model, [h, w]) = load_rgb_model(ctx)?;
-        if let Some(bad) = model
-            .outputs()
-            .iter()
-            .find(|o| !o.name.starts_with("guidance_"))
-        {
-            return Err(model
-                .error(format!("output {bad} is not a `guidance_*` tensor"))
-                .into());
-        }
-        let k: usize = model.outputs().iter().map(|o| o.len()).sum();
-        ctx.expect_output_shape("features", &[k])?;
+    run_node_validated(contract, read_guidance_model, |ctx, (model, [h, w], k)| {
+        let mut model = model.into_model()?;
         let out = ctx.output("features")?;
         let mut inputs = ctx.inputs()?;
         let mut chw = vec![0.0f32; 3 * h * w];

@@ -37,6 +37,7 @@ fn main() -> ExitCode {
     .param(
         ParamContract::float("delay_ms")
             .default(0.0)
+            .min(0.0)
             .help("simulated processing time per frame (a slow consumer)"),
     )
     .param(

@@ -15,6 +15,7 @@ fn main() -> ExitCode {
     .param(
         ParamContract::float("rate_hz")
             .default(30.0)
+            .min(0.0)
             .help("frames per second; 0 = as fast as consumers take them"),
     )
     .param(
@@ -25,11 +26,13 @@ fn main() -> ExitCode {
     .param(
         ParamContract::array("shape")
             .required()
+            .min(1.0)
             .help("tensor shape, e.g. [128, 256]"),
     )
     .param(
         ParamContract::int("frames")
             .default(0)
+            .min(0.0)
             .help("end the stream after this many frames (0: run until stopped)"),
     )
     .param(

@@ -12,6 +12,7 @@ fn main() -> ExitCode {
     .param(
         ParamContract::float("rate_hz")
             .default(10.0)
+            .min(0.0)
             .help("ticks per second"),
     )
     .output(

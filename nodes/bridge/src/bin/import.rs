@@ -39,7 +39,7 @@ fn main() -> ExitCode {
             .help("Zenoh json5 config file, relative to the graph"),
     )
     .param(
-        ParamContract::int("queue")
+        ParamContract::int("queue").min(1.0)
             .default(8)
             .help("messages held between Zenoh and shared memory; when full, Zenoh back-pressure reaches the sender"),
     );

@@ -63,6 +63,7 @@ fn main() -> ExitCode {
     )
     .param(
         ParamContract::float("lag_warn_ms")
+            .min(0.0)
             .default(1000.0)
             .help("warn when a frame reaches the recorder this long after it was published"),
     )

@@ -31,6 +31,7 @@ fn main() -> ExitCode {
     )
     .param(
         ParamContract::float("speed")
+            .min(0.0)
             .default(1.0)
             .help("1 = recorded speed, 2 = twice as fast, 0 = as fast as consumers take frames"),
     )

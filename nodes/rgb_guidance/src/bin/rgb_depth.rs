@@ -3,8 +3,19 @@
 //! [0, 1] → `depth` `[1, 1, H, W]` in metres.
 
 use gradeflow_core::prelude::*;
-use gradeflow_rgb_guidance::{load_rgb_model, rgb_to_chw};
+use gradeflow_onnx::ModelFile;
+use gradeflow_rgb_guidance::{read_rgb_model, rgb_to_chw};
 use std::process::ExitCode;
+
+/// The model checked against the contract and the graph's ports, with its image size.
+fn read_depth_model(entry: &NodeEntry) -> Result<(ModelFile, [usize; 2]), Refusal> {
+    let (model, [h, w]) = read_rgb_model(entry)?;
+    model
+        .expect_output("depth", &[Some(1), Some(1), Some(h), Some(w)])
+        .map_err(|e| e.refusal("model"))?;
+    entry.expect_output_shape("depth", &[h, w])?;
+    Ok((model, [h, w]))
+}
 
 fn main() -> ExitCode {
     let contract = Contract::new(
@@ -26,10 +37,8 @@ fn main() -> ExitCode {
             .dtype(DType::F32)
             .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
     );
-    run_node(contract, |ctx| {
-        let (mut model, [h, w]) = load_rgb_model(ctx)?;
-        model.expect_output("depth", &[Some(1), Some(1), Some(h), Some(w)])?;
-        ctx.expect_output_shape("depth", &[h, w])?;
+    run_node_validated(contract, read_depth_model, |ctx, (model, [h, w])| {
+        let mut model = model.into_model()?;
         let out = ctx.output("depth")?;
         let mut inputs = ctx.inputs()?;
         let mut chw = vec![0.0f32; 3 * h * w];
