@@ -110,7 +110,8 @@ impl<'g> NodeEntry<'g> {
     }
 
     /// Refuse unless every input this node unpacks is packed the same way by its producer,
-    /// which is asked with `--validate` (a node on another host is not asked here).
+    /// which is asked with `--validate` (a node on another host, or one without a
+    /// contract, is not asked here).
     fn check_upstream_packing(&self) -> Result<(), Refusal> {
         let inputs = self.packing.borrow().inputs.clone();
         for (input, want) in &inputs {
@@ -120,12 +121,21 @@ impl<'g> NodeEntry<'g> {
             }) else {
                 continue;
             };
-            let Some(producer) = self.graph.node(node).filter(|p| !p.remote) else {
+            let Some(producer) = self.graph.node(node).filter(|p| !p.remote && p.contract) else {
                 continue;
             };
-            let answer = exec::resolve_exec(self.graph, producer.exec.get_ref())
-                .and_then(|exe| exec::validate(&exe, &self.graph.path, node))
-                .map_err(|m| Refusal::input(input, m))?;
+            let ask = || -> Result<Option<Validation>, String> {
+                let exe = exec::resolve_exec(self.graph, producer.exec.get_ref())?;
+                // Only a node that validates understands `--validate`; any other would
+                // take the flag for a node argument and start.
+                if !exec::query_contract(&exe)?.validates {
+                    return Ok(None);
+                }
+                exec::validate(&exe, &self.graph.path, node).map(Some)
+            };
+            let Some(answer) = ask().map_err(|m| Refusal::input(input, m))? else {
+                continue;
+            };
             if let Some(got) = answer.outputs.get(output) {
                 compare_parts(got, want)
                     .map_err(|m| Refusal::input(input, format!("{node}/{output}: {m}")))?;

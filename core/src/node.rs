@@ -334,12 +334,6 @@ impl NodeContext {
         self.entry().upstream(name)
     }
 
-    /// Refuse to start unless input `name`'s producer declares exactly `want` (when it is
-    /// connected): a model node calls this with its model's shape before the first frame.
-    pub fn expect_input_shape(&self, name: &str, want: &[usize]) -> Result<()> {
-        Ok(self.entry().expect_input_shape(name, want)?)
-    }
-
     /// Refuse to start unless this node's output `name` is declared exactly `want`.
     pub fn expect_output_shape(&self, name: &str, want: &[usize]) -> Result<()> {
         Ok(self.entry().expect_output_shape(name, want)?)

@@ -4,18 +4,28 @@
 //! repeated over the three channels. With no network configured, LPIPS is absent from the
 //! results — never estimated.
 
-use gradeflow_onnx::{Model, OnnxError};
+use gradeflow_onnx::{Model, ModelFile, OnnxError};
 use std::path::Path;
 
-pub struct Lpips {
-    model: Model,
+/// The network, read and checked (`M` = [`ModelFile`], what `gradeflow check` asks) or
+/// ready to run (`M` = [`Model`]).
+pub struct Lpips<M = Model> {
+    model: M,
     size: [usize; 2],
     in0_first: bool,
 }
 
 impl Lpips {
+    /// Read, check and optimise the network.
     pub fn load(path: &Path) -> Result<Lpips, OnnxError> {
-        let model = Model::load(path)?;
+        Lpips::read(path)?.into_runnable()
+    }
+}
+
+impl Lpips<ModelFile> {
+    /// Read the network and check it against the contract, without optimising it.
+    pub fn read(path: &Path) -> Result<Self, OnnxError> {
+        let model = ModelFile::read(path)?;
         let in0 = model
             .expect_input("in0", &[Some(1), Some(3), None, None])?
             .clone();
@@ -40,6 +50,17 @@ impl Lpips {
         })
     }
 
+    /// Optimise the network to run.
+    pub fn into_runnable(self) -> Result<Lpips, OnnxError> {
+        Ok(Lpips {
+            model: self.model.into_model()?,
+            size: self.size,
+            in0_first: self.in0_first,
+        })
+    }
+}
+
+impl Lpips {
     /// `[H, W]` the network was exported for.
     pub fn size(&self) -> [usize; 2] {
         self.size

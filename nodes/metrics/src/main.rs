@@ -6,10 +6,12 @@
 //! Output `metrics`: one JSON document per frame (UTF-8 bytes): the frame's metrics per
 //! method, its condition, and the running medians of its condition.
 
+use gradeflow_core::graph::NodeSpec;
 use gradeflow_core::prelude::*;
 use gradeflow_metrics::lpips::Lpips;
 use gradeflow_metrics::summary::{Group, Summary};
 use gradeflow_metrics::{Condition, FrameMetrics, Intrinsics, MetricsConfig, evaluate};
+use gradeflow_onnx::ModelFile;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -26,6 +28,40 @@ struct FrameReport<'a> {
     beta: Option<f32>,
     methods: &'a BTreeMap<String, FrameMetrics>,
     running: BTreeMap<&'a str, BTreeMap<&'static str, gradeflow_metrics::summary::GroupSummary>>,
+}
+
+/// What the node needs from its graph entry before the first frame: the ground truth
+/// connected, at least one method, and the LPIPS network (when configured) read and checked.
+fn validate(entry: &NodeEntry) -> Result<Option<Lpips<ModelFile>>, Refusal> {
+    for name in ["depth", "intrinsics"] {
+        if entry.upstream(name).is_none() {
+            return Err(Refusal::input(name, "the ground truth must be connected"));
+        }
+    }
+    if methods(entry.spec()).is_empty() {
+        return Err(Refusal {
+            key: Some("inputs".into()),
+            message:
+                "no prediction connected: connect each method's depth as an input named after it"
+                    .into(),
+        });
+    }
+    let path: String = entry.param("lpips")?;
+    if path.is_empty() {
+        return Ok(None);
+    }
+    Lpips::read(&entry.path_param("lpips")?)
+        .map(Some)
+        .map_err(|e| e.refusal("lpips"))
+}
+
+/// The inputs that are predictions to score, named after their method.
+fn methods(spec: &NodeSpec) -> Vec<String> {
+    spec.inputs
+        .keys()
+        .filter(|k| !gradeflow_metrics::NOT_METHODS.contains(&k.as_str()))
+        .cloned()
+        .collect()
 }
 
 fn main() -> ExitCode {
@@ -68,10 +104,10 @@ fn main() -> ExitCode {
             .dtype(DType::U8)
             .shape(vec![Dim::Symbol("N".into())]),
     );
-    run_node(contract, |ctx| {
+    run_node_validated(contract, validate, |ctx, lpips| {
         let config = MetricsConfig {
             max_depth_m: ctx.param::<f64>("max_depth_m")? as f32,
-            cloud_stride: ctx.param::<usize>("cloud_stride")?.max(1),
+            cloud_stride: ctx.param::<usize>("cloud_stride")?,
         };
         let clear_below = ctx.param::<f64>("clear_below_ir")? as f32;
         let report_path: String = ctx.param("report")?;
@@ -85,34 +121,14 @@ fn main() -> ExitCode {
             })?;
             Some(std::io::LineWriter::new(file))
         };
-        let lpips_path: String = ctx.param("lpips")?;
-        let mut lpips = if lpips_path.is_empty() {
-            tracing::info!("no LPIPS network configured: LPIPS is reported as unavailable");
-            None
-        } else {
-            let path = ctx.graph().dir().join(&lpips_path);
-            Some(Lpips::load(&path)?)
-        };
-        for name in ["depth", "intrinsics"] {
-            if ctx.upstream(name).is_none() {
-                return Err(Error::Contract(format!(
-                    "input `{name}` (ground truth) must be connected"
-                )));
+        let mut lpips = match lpips {
+            Some(l) => Some(l.into_runnable()?),
+            None => {
+                tracing::info!("no LPIPS network configured: LPIPS is reported as unavailable");
+                None
             }
-        }
-        let methods: Vec<String> = ctx
-            .spec()
-            .inputs
-            .keys()
-            .filter(|k| !gradeflow_metrics::NOT_METHODS.contains(&k.as_str()))
-            .cloned()
-            .collect();
-        if methods.is_empty() {
-            return Err(Error::Contract(
-                "no prediction connected: connect each method's depth as an input named after it"
-                    .into(),
-            ));
-        }
+        };
+        let methods = methods(ctx.spec());
         let out = ctx.output("metrics")?;
         let capacity = out.spec().max_bytes;
         let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
