@@ -2,7 +2,8 @@
 //! of GRADE Stage 2, optionally guided by the RGB branch's residuals.
 
 use gradeflow_core::prelude::*;
-use gradeflow_diffusion::{CheckedModels, ModelFiles};
+use gradeflow_diffusion::scheduler::SchedulerError;
+use gradeflow_diffusion::{CheckedModels, DiffusionError, ModelFiles};
 use std::process::ExitCode;
 
 /// The model directory read and checked against the contract and the graph's ports, with
@@ -13,8 +14,12 @@ fn read_models(entry: &NodeEntry) -> Result<(CheckedModels, usize, u64), Refusal
     let dir = entry.path_param("models")?;
     let steps: usize = entry.param("steps")?;
     let seed: u64 = entry.param("seed")?;
-    let checked = CheckedModels::read(&ModelFiles::in_dir(&dir), steps)
-        .map_err(|e| Refusal::param("models", e.to_string()))?;
+    let checked = CheckedModels::read(&ModelFiles::in_dir(&dir), steps).map_err(|e| match e {
+        DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
+            Refusal::param("steps", e.to_string())
+        }
+        e => Refusal::param("models", e.to_string()),
+    })?;
     let [h, w] = checked.depth_shape();
     entry.expect_input_shape("radar_depth", &[h, w])?;
     if entry.upstream("guidance").is_some() {

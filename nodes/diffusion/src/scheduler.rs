@@ -12,6 +12,9 @@ pub enum SchedulerError {
     Config { path: String, message: String },
     #[error("{0}")]
     Invalid(String),
+    /// The node's `steps` param does not fit the scheduler's training timesteps.
+    #[error("steps = {steps}: must be 1 … num_train_timesteps ({max})")]
+    Steps { steps: usize, max: usize },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -115,9 +118,7 @@ impl Ddim {
     pub fn new(config: SchedulerConfig, steps: usize) -> Result<Self, SchedulerError> {
         let t = config.num_train_timesteps;
         if steps == 0 || steps > t {
-            return Err(SchedulerError::Invalid(format!(
-                "steps = {steps}: must be 1 … num_train_timesteps ({t})"
-            )));
+            return Err(SchedulerError::Steps { steps, max: t });
         }
         let mut betas = match (&config.trained_betas, config.beta_schedule) {
             (Some(b), _) if b.len() == t => b.clone(),
