@@ -304,16 +304,17 @@ impl ParamContract {
     }
 
     fn check_number(&self, v: &toml::Value) -> Result<(), String> {
-        let x = match v {
-            toml::Value::Integer(i) => *i as f64,
-            toml::Value::Float(f) => *f,
+        // Floats as Rust writes them short (`1e300`, `NaN`), not TOML's full decimal.
+        let (x, v) = match v {
+            toml::Value::Integer(i) => (*i as f64, i.to_string()),
+            toml::Value::Float(f) => (*f, format!("{f:?}")),
             _ => return Ok(()),
         };
         if !x.is_finite() {
             return if self.non_finite {
                 Ok(())
             } else {
-                Err(format!("must be a finite number, got {x}"))
+                Err(format!("must be a finite number, got {v}"))
             };
         }
         let low = self
@@ -323,7 +324,7 @@ impl ParamContract {
             .max
             .is_some_and(|b| x > b.value || (!b.inclusive && x == b.value));
         if low || high {
-            return Err(format!("must be {}, got {x}", self.range_text()));
+            return Err(format!("must be {}, got {v}", self.range_text()));
         }
         Ok(())
     }

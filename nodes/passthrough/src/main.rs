@@ -10,13 +10,14 @@ fn main() -> ExitCode {
         .param(
             ParamContract::float("delay_ms")
                 .default(0.0)
-                .min(0.0)
+                // At most an hour, so the delay always fits a Duration.
+                .range(0.0, 3_600_000.0)
                 .help("simulated processing time per frame"),
         )
         .input(PortContract::new("in"))
         .output(PortContract::new("out").same_as("in"));
     run_node(contract, |ctx| {
-        let delay = Duration::from_secs_f64(ctx.param::<f64>("delay_ms")?.max(0.0) / 1e3);
+        let delay = Duration::from_secs_f64(ctx.param::<f64>("delay_ms")? / 1e3);
         let out = ctx.output("out")?;
         let mut inputs = ctx.inputs()?;
         while let Some(set) = inputs.recv()? {

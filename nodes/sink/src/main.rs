@@ -37,7 +37,8 @@ fn main() -> ExitCode {
     .param(
         ParamContract::float("delay_ms")
             .default(0.0)
-            .min(0.0)
+            // At most an hour, so the delay always fits a Duration.
+            .range(0.0, 3_600_000.0)
             .help("simulated processing time per frame (a slow consumer)"),
     )
     .param(
@@ -51,7 +52,7 @@ fn main() -> ExitCode {
             .help("write a JSON report of received frames to this file at exit"),
     );
     run_node(contract, |ctx| {
-        let delay = Duration::from_secs_f64(ctx.param::<f64>("delay_ms")?.max(0.0) / 1e3);
+        let delay = Duration::from_secs_f64(ctx.param::<f64>("delay_ms")? / 1e3);
         let verify: bool = ctx.param("verify")?;
         let report_path: String = ctx.param("report")?;
         let mut report = Report {
