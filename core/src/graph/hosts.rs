@@ -246,6 +246,7 @@ impl Graph {
             warnings: self.warnings.clone(),
             host: Some(host.to_string()),
             profile: self.profile.clone(),
+            index: Default::default(),
         }
     }
 }
