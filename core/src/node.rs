@@ -213,7 +213,12 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
         Ok(ctx) => ctx,
         Err(e) => {
             tracing::error!("{e}");
-            return exit_code(&e);
+            // Before the node runs, only the transport can fail in a way a restart mends:
+            // a missing or bad graph, node id or param is the configuration's.
+            return match e {
+                Error::Transport { .. } | Error::Io(_) => ExitCode::FAILURE,
+                _ => ExitCode::from(crate::error::EXIT_CONFIG),
+            };
         }
     };
     let result = body(&mut ctx);
@@ -427,7 +432,7 @@ impl NodeContext {
     /// the same instants.
     pub fn pacer(&self, rate_hz: f64) -> Pacer {
         let period = if rate_hz > 0.0 {
-            Duration::from_secs_f64(1.0 / rate_hz)
+            clock_duration(1.0 / rate_hz)
         } else {
             Duration::ZERO
         };
@@ -532,7 +537,7 @@ impl NodeContext {
             if speed > 0.0 && clock.index < clock.times.len() {
                 // The resumed record is due now.
                 let at = clock.pass_offset + clock.times[clock.index] - clock.times[0];
-                let offset = Duration::from_secs_f64(at.max(0.0) / speed);
+                let offset = clock_duration(at.max(0.0) / speed);
                 clock.started = Instant::now().checked_sub(offset).unwrap_or(clock.started);
             }
         }
@@ -555,7 +560,7 @@ impl NodeContext {
         }
         if clock.speed > 0.0 {
             let at = clock.pass_offset + clock.times[clock.index] - clock.times[0];
-            let due = Duration::from_secs_f64(at.max(0.0) / clock.speed);
+            let due = clock_duration(at.max(0.0) / clock.speed);
             if !self.sleep(due.saturating_sub(clock.started.elapsed())) {
                 return None;
             }
@@ -793,6 +798,17 @@ impl NodeContext {
         self.shared.publish();
         std::thread::sleep(STATS_LINGER);
     }
+}
+
+/// The longest a pacer or replay clock waits: a source slower than a frame a day is stopped
+/// in all but name, and the cap keeps a tiny rate or speed from overflowing the clock.
+const MAX_CLOCK_WAIT: Duration = Duration::from_secs(24 * 3600);
+
+/// `secs` as a wait, capped at [`MAX_CLOCK_WAIT`].
+fn clock_duration(secs: f64) -> Duration {
+    Duration::try_from_secs_f64(secs)
+        .unwrap_or(MAX_CLOCK_WAIT)
+        .min(MAX_CLOCK_WAIT)
 }
 
 fn parse_env<T: std::str::FromStr>(name: &str) -> Result<Option<T>> {

@@ -348,7 +348,8 @@ fn a_node_refuses_at_start_the_params_check_refuses() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    // A configuration error: the supervisor never restarts it.
+    assert_eq!(out.status.code(), Some(78), "{stderr}");
     assert!(stderr.contains("must be a finite number"), "{stderr}");
 }
 
@@ -456,6 +457,6 @@ fn a_node_started_by_hand_without_a_graph_says_how() {
         .env_remove("GRADEFLOW_GRAPH")
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&out.stderr).contains("pass --graph FILE"));
 }
