@@ -74,13 +74,15 @@ def fds(pid):
         return 0
 
 
-def cpu_s(pid):
+def cpu_s(pid, reaped_children=False):
+    """CPU seconds of `pid`, and with `reaped_children` of its children it has waited for
+    (the supervisor reaps every node it restarts, so this counts killed nodes too)."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return 0.0
-    fields = stat[stat.rindex(")") + 2 :].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    fields = [int(f) for f in stat[stat.rindex(")") + 2 :].split()[11:15]]
+    return sum(fields if reaped_children else fields[:2]) / os.sysconf("SC_CLK_TCK")
 
 
 def published(graph, node):
@@ -116,37 +118,38 @@ def main():
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rng = random.Random(args.seed)
-    graph_name = re.search(r'^name\s*=\s*"([^"]+)"', Path(args.graph).read_text(), re.M).group(1)
+    # The run reads a copy, so editing the graph file meanwhile cannot change what a
+    # restarted node sees; its model paths are made absolute.
+    text = Path(args.graph).read_text()
+    graph_name = re.search(r'^name\s*=\s*"([^"]+)"', text, re.M).group(1)
+    frozen = out / "graph.toml"
+    frozen.write_text(text.replace('"models/', f'"{ROOT}/models/'))
 
     log = open(out / "run.log", "w")
     sup = subprocess.Popen(
-        [args.gradeflow, "run", args.graph, "--duration", f"{args.duration}s",
+        [args.gradeflow, "run", str(frozen), "--duration", f"{args.duration}s",
          "--summary", str(out / "summary.json"), "--status-every", "30"],
         cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
     )
     start = time.monotonic()
     next_kill = start + args.kill_every
     next_sample = start + args.sample
-    dead_cpu = 0.0  # CPU of node processes that were killed, as last seen
-    last_cpu = {}
     rows, kills = [], []
     prev = None
     while sup.poll() is None:
         now = time.monotonic()
         pids = children(sup.pid)
-        for p in pids:
-            last_cpu[p] = cpu_s(p)
         if now >= next_kill:
             victims = [(p, node_of(p)) for p in pids if node_of(p)]
             if victims:
                 pid, node = rng.choice(victims)
-                dead_cpu += last_cpu.pop(pid, 0.0)
                 os.kill(pid, signal.SIGKILL)
                 kills.append((round(now - start, 1), node))
             next_kill += args.kill_every
         if now >= next_sample:
+            pids = children(sup.pid)
             live = [sup.pid] + pids
-            cpu = dead_cpu + sum(cpu_s(p) for p in live)
+            cpu = cpu_s(sup.pid, reaped_children=True) + sum(cpu_s(p) for p in pids)
             shm, ours, iox = shm_entries(graph_name)
             row = {
                 "t_s": round(now - start),

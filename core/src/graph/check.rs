@@ -46,6 +46,7 @@ pub fn check_structure(graph: &Graph) -> Diagnostics {
         );
     }
 
+    check_profiles(graph, &mut rep);
     let mut first_seen: HashMap<&str, usize> = HashMap::new();
     for node in &graph.spec.node {
         let n = node.get_ref();
@@ -92,6 +93,13 @@ pub fn check_structure(graph: &Graph) -> Diagnostics {
         check_inputs(graph, &mut rep, n, &key);
         if let Some(r) = &n.restart {
             let spec = r.get_ref();
+            if spec.restart_window_s == 0 {
+                rep.error(
+                    r.span(),
+                    format!("{key}.restart.restart_window_s"),
+                    "restart_window_s must be at least 1: max_restarts counts the restarts within it",
+                );
+            }
             if spec.backoff_ms > spec.max_backoff_ms {
                 rep.error(
                     r.span(),
@@ -249,6 +257,53 @@ fn check_output(
     }
 }
 
+/// Queue bounds and age bound of an input, or of a profile that sets them.
+fn check_delivery(
+    rep: &mut Reporter,
+    span: std::ops::Range<usize>,
+    key: &str,
+    queue: usize,
+    max_age_ms: Option<u64>,
+) {
+    if !(1..=MAX_QUEUE).contains(&queue) {
+        rep.error(
+            span.clone(),
+            format!("{key}.queue"),
+            format!("queue must be between 1 and {MAX_QUEUE}, got {queue}"),
+        );
+    }
+    if max_age_ms == Some(0) {
+        rep.error(
+            span,
+            format!("{key}.max_age_ms"),
+            "max_age_ms must be at least 1: 0 would drop every frame",
+        );
+    }
+}
+
+/// Profiles set valid input keys and name nodes the graph has.
+fn check_profiles(graph: &Graph, rep: &mut Reporter) {
+    for (name, profile) in &graph.spec.profile {
+        let key = format!("profile.{name}");
+        let p = profile.get_ref();
+        check_delivery(
+            rep,
+            profile.span(),
+            &key,
+            p.queue.unwrap_or(1),
+            p.max_age_ms,
+        );
+        for (id, node) in &p.node {
+            let nkey = format!("{key}.node.{id}");
+            if graph.node(id).is_none() {
+                rep.error(node.span(), &nkey, format!("the graph has no node {id:?}"));
+            }
+            let o = node.get_ref();
+            check_delivery(rep, node.span(), &nkey, o.queue.unwrap_or(1), o.max_age_ms);
+        }
+    }
+}
+
 fn check_inputs(graph: &Graph, rep: &mut Reporter, n: &NodeSpec, key: &str) {
     // Symbol bindings are shared by all inputs of one node: ["H","W"] must agree across them.
     let mut bindings = HashMap::new();
@@ -263,16 +318,7 @@ fn check_inputs(graph: &Graph, rep: &mut Reporter, n: &NodeSpec, key: &str) {
                 format!("invalid input name {iname:?}: {IDENT_RULE}"),
             );
         }
-        if !(1..=MAX_QUEUE).contains(&spec.queue) {
-            rep.error(
-                span.clone(),
-                format!("{ikey}.queue"),
-                format!(
-                    "queue must be between 1 and {MAX_QUEUE}, got {}",
-                    spec.queue
-                ),
-            );
-        }
+        check_delivery(rep, span.clone(), &ikey, spec.queue, spec.max_age_ms);
         let Some(from) = &spec.from else {
             if spec.required {
                 rep.error(
