@@ -8,8 +8,9 @@
 //! input, so each edge of the graph can be balanced.
 //!
 //! Frame ids on one input only ever increase: producers number frames in order, and a
-//! restarted source resumes after its last frame. So a frame older than the newest one a
-//! partner input has already taken in can never be completed, and it is settled at once
+//! restarted source resumes after its last frame. Where inputs are paired, a frame that
+//! breaks that order is dropped as stale; and a frame older than the newest one a
+//! partner input has already taken in can never be completed, so it is settled at once
 //! instead of after the timeout. That is what lets a consumer realign within a frame after
 //! one of its producers restarts, however far apart the restart put its inputs.
 
@@ -140,7 +141,8 @@ impl<T> Aligner<T> {
     /// aligner has already settled, is discarded at once.
     pub fn push(&mut self, port: usize, frame_id: u64, item: T, age: Duration, now: Instant) {
         let drops = &mut self.drops[port];
-        if !self.unaligned {
+        // Order matters only where frames are paired: a single input delivers what comes.
+        if !self.unaligned && self.queues.len() > 1 {
             let behind = |seen: Option<u64>| seen.is_some_and(|s| frame_id <= s);
             if behind(self.newest[port]) || behind(self.settled) {
                 drops.stale += 1;
@@ -483,6 +485,17 @@ mod tests {
         assert!(!a.drained(0), "frame 5 of input 0 is still queued");
         assert_eq!(a.next(t).unwrap().frame_id, 5);
         assert!(a.drained(0) && !a.drained(1));
+    }
+
+    #[test]
+    fn a_single_input_delivers_frames_out_of_order_as_they_come() {
+        let mut a = aligner(&[false], AlignPolicy::Drop);
+        let t = Instant::now();
+        for f in [5, 2_000_000, 6] {
+            a.push(0, f, f, AGE, t);
+        }
+        let got: Vec<u64> = std::iter::from_fn(|| a.next(t).map(|s| s.frame_id)).collect();
+        assert_eq!(got, vec![5, 2_000_000, 6]);
     }
 
     #[test]

@@ -8,6 +8,7 @@
 
 use gradeflow_core::counters::{Counters, InputCount, OutputCount};
 use gradeflow_core::graph::Graph;
+use gradeflow_core::supervisor::counters_path;
 use gradeflow_tests::*;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -90,7 +91,7 @@ fn every_node_survives_a_sigkill_and_every_edge_balances() {
         .map(|n| {
             let id = n.id.get_ref().clone();
             Watched {
-                counters: PathBuf::from(format!("/dev/shm/gradeflow.{}.{id}.counters", s.name)),
+                counters: counters_path(&s.name, &id),
                 ports: (n.inputs.len(), n.outputs.len()),
                 id,
             }

@@ -349,37 +349,8 @@ fn leftover_nodes(name: &str) -> usize {
 fn failing_node_without_restart_stops_the_graph_with_an_error() {
     let _serial = serial();
     let s = Scratch::new("fail");
-    let script = s.path("fail.sh");
-    std::fs::write(
-        &script,
-        "#!/bin/sh\nsleep 0.3\necho 'giving up' >&2\nexit 3\n",
-    )
-    .unwrap();
-    std::fs::set_permissions(&script, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let graph = s.graph(
-        r#"
-[graph]
-name = "{name}"
-
-[[node]]
-id = "src"
-exec = "gradeflow-tick"
-params = { rate_hz = 20.0 }
-[node.outputs.tick]
-dtype = "u64"
-shape = [1]
-
-[[node]]
-id = "sink"
-exec = "gradeflow-sink"
-inputs = { t = "src/tick" }
-
-[[node]]
-id = "flaky"
-exec = "./fail.sh"
-contract = false
-"#,
-    );
+    script(&s, "crash.sh", "sleep 0.3\necho 'giving up' >&2\nexit 3");
+    let graph = s.graph(CRASHING_NODE);
     let t = Instant::now();
     let mut run = start_run(&s, &graph, &[]);
     let status = wait_for(&mut run, Duration::from_secs(10));
@@ -387,7 +358,7 @@ contract = false
     assert!(t.elapsed() < Duration::from_secs(5));
     let log = log(&s);
     assert!(
-        log.contains("node \"flaky\" failed: exit status 3"),
+        log.contains("node \"crashy\" failed: exit status 3"),
         "{log}"
     );
     assert!(

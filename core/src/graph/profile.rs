@@ -18,12 +18,6 @@ impl Graph {
                 }
             ));
         };
-        if let Some(unknown) = profile.node.keys().find(|id| self.node(id).is_none()) {
-            return Err(format!(
-                "{}: profile {name:?} names node {unknown:?}, which the graph does not have",
-                self.path.display()
-            ));
-        }
         for node in &mut self.spec.node {
             let node = node.get_mut();
             let overrides = profile.for_node(node.id.get_ref());
@@ -100,11 +94,9 @@ inputs = { t = "a/tick" }
             e.contains("no profile \"fast\" (the graph has: live)"),
             "{e}"
         );
+        // A profile naming a node the graph lacks is refused with the graph (check_profiles).
         let text = GRAPH.replace("[profile.live.node.b]", "[profile.live.node.x]");
-        let e = Graph::parse("p.toml", text)
-            .unwrap()
-            .with_profile("live")
-            .unwrap_err();
-        assert!(e.contains("names node \"x\""), "{e}");
+        let e = Graph::parse("p.toml", text).unwrap_err().to_string();
+        assert!(e.contains("the graph has no node \"x\""), "{e}");
     }
 }

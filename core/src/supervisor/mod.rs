@@ -611,7 +611,8 @@ fn counters_dir() -> PathBuf {
     }
 }
 
-fn counters_path(namespace: &str, node: &str) -> PathBuf {
+/// The counters file of `node` in a run of the graph whose shared memory is `namespace`.
+pub fn counters_path(namespace: &str, node: &str) -> PathBuf {
     counters_dir().join(format!("gradeflow.{namespace}.{node}.counters"))
 }
 
