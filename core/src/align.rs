@@ -202,7 +202,9 @@ impl<T> Aligner<T> {
     /// [`take_drops`](Self::take_drops).
     pub fn next(&mut self, now: Instant) -> Option<Aligned<T>> {
         self.expire(now);
-        if self.unaligned {
+        // Nothing to pair: a single lossless input is first in, first out.
+        let fifo = self.queues.len() == 1 && !self.inputs[0].latest;
+        if self.unaligned || fifo {
             return self.take_oldest();
         }
         loop {
