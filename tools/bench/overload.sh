@@ -19,6 +19,7 @@ trap 'kill $hog 2>/dev/null || true; rm -rf "$tmp"' EXIT
 sed -e "s|name = \"default\"|name = \"overload-$$\"|" -e "s|\"models/|\"$root/models/|" \
     graph.toml > "$tmp/graph.toml"
 
+load=$(cut -d' ' -f1-3 /proc/loadavg)
 python3 -c 'while True: pass' &
 hog=$!
 for profile in lossless live; do
@@ -28,13 +29,13 @@ for profile in lossless live; do
         --status-every 0 --summary "$out/$profile.json" > "$out/$profile.log" 2>&1
 done
 
-python3 - "$out" "$secs" <<'EOF'
+python3 - "$out" "$secs" "$load" <<'EOF'
 import json, os, sys
-out, secs = sys.argv[1], sys.argv[2]
+out, secs, load = sys.argv[1], sys.argv[2], sys.argv[3]
 with open("/proc/cpuinfo") as f:
     cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
 lines = [f"# The default graph under overload ({secs} s each, a one-core busy loop beside it)\n",
-         f"Machine: {os.cpu_count()} vCPUs, {cpu}; load average before the runs: see the logs.",
+         f"Machine: {os.cpu_count()} vCPUs, {cpu}; load average before the runs: {load}.",
          "Command: `tools/bench/overload.sh " + secs + "`\n"]
 for profile in ["lossless", "live"]:
     s = json.load(open(f"{out}/{profile}.json"))
