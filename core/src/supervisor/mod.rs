@@ -546,11 +546,19 @@ impl Supervisor<'_> {
 
     /// The accounting of every edge whose two ends this supervisor ran.
     fn edges(&self) -> Vec<EdgeSummary> {
-        let snapshot = |p: &Proc| Counters::read(&p.counters, p.ports.0, p.ports.1).ok();
+        // Each node's counters, read once (a producer feeds several edges).
+        let snapshots: std::collections::HashMap<&str, crate::counters::Snapshot> = self
+            .procs
+            .iter()
+            .filter_map(|p| {
+                let s = Counters::read(&p.counters, p.ports.0, p.ports.1).ok()?;
+                Some((p.id.as_str(), s))
+            })
+            .collect();
         let mut edges = vec![];
         for consumer in &self.procs {
             let spec = self.graph.node(&consumer.id).expect("node exists");
-            let Some(theirs) = snapshot(consumer) else {
+            let Some(theirs) = snapshots.get(consumer.id.as_str()) else {
                 continue;
             };
             for (input, (name, table)) in spec.inputs.iter().enumerate() {
@@ -563,22 +571,19 @@ impl Supervisor<'_> {
                 else {
                     continue;
                 };
-                let Some(producer) = self.procs.iter().find(|p| p.id == src) else {
-                    continue;
-                };
                 let out_index = self
                     .graph
                     .node(src)
                     .and_then(|n| n.outputs.keys().position(|k| k == out));
-                let (Some(out_index), Some(ours)) = (out_index, snapshot(producer)) else {
+                let (Some(out_index), Some(ours)) = (out_index, snapshots.get(src)) else {
                     continue;
                 };
                 edges.push(EdgeSummary::new(
                     format!("{src}/{out}"),
                     format!("{}.{name}", consumer.id),
-                    &ours,
+                    ours,
                     out_index,
-                    &theirs,
+                    theirs,
                     input,
                     consumer.lost_in_crash[input],
                 ));
