@@ -72,6 +72,9 @@ pub struct ParamContract {
     /// NaN and ±inf are refused unless a param says it means something by them.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub non_finite: bool,
+    /// The strings a string param accepts (any, when empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub one_of: Vec<String>,
 }
 
 /// One end of a param's numeric range.
@@ -178,7 +181,8 @@ impl PortContract {
 }
 
 impl ParamContract {
-    fn of(name: &str, kind: ParamKind) -> ParamContract {
+    /// A param of `kind`, optional, with no default, range or help yet.
+    pub fn of(name: &str, kind: ParamKind) -> ParamContract {
         ParamContract {
             name: name.into(),
             kind,
@@ -188,6 +192,7 @@ impl ParamContract {
             min: None,
             max: None,
             non_finite: false,
+            one_of: vec![],
         }
     }
     pub fn int(name: &str) -> Self {
@@ -274,6 +279,12 @@ impl ParamContract {
         self
     }
 
+    /// Accept only these strings (a mode, a profile).
+    pub fn one_of(mut self, choices: &[&str]) -> Self {
+        self.one_of = choices.iter().map(|c| c.to_string()).collect();
+        self
+    }
+
     /// Whether a TOML value has this param's kind (ints are accepted as floats).
     fn accepts(&self, v: &toml::Value) -> bool {
         use toml::Value as V;
@@ -288,13 +299,16 @@ impl ParamContract {
         )
     }
 
-    /// Why a graph's value for this param is refused, if it is: its kind, then its range
-    /// and finiteness. `gradeflow check` and the node at start both ask this.
+    /// Why a graph's value for this param is refused, if it is: its kind, then its range,
+    /// finiteness or choices. `gradeflow check` and the node at start both ask this.
     pub fn validate(&self, v: &toml::Value) -> Result<(), String> {
         if !self.accepts(v) {
             return Err(format!("expected {:?}, got {}", self.kind, v.type_str()));
         }
         match v {
+            toml::Value::String(s) if !self.one_of.is_empty() && !self.one_of.contains(s) => Err(
+                format!("must be one of {}, got {s:?}", self.one_of.join(", ")),
+            ),
             toml::Value::Array(items) => items.iter().enumerate().try_for_each(|(i, x)| {
                 self.check_number(x)
                     .map_err(|why| format!("element {i}: {why}"))
@@ -465,5 +479,18 @@ mod tests {
         let err = dims.validate(&shape(&[4, -1])).unwrap_err();
         assert!(err.contains("element 1"), "{err}");
         assert!(rate.validate(&Value::String("fast".into())).is_err());
+    }
+
+    #[test]
+    fn a_string_with_choices_accepts_only_those() {
+        let mode = ParamContract::string("mode").one_of(&["sim", "replay"]);
+        assert!(mode.validate(&Value::String("replay".into())).is_ok());
+        let err = mode.validate(&Value::String("live".into())).unwrap_err();
+        assert_eq!(err, "must be one of sim, replay, got \"live\"");
+        assert!(
+            ParamContract::string("any")
+                .validate(&Value::String("x".into()))
+                .is_ok()
+        );
     }
 }

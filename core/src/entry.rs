@@ -13,7 +13,6 @@ use crate::graph::{Graph, NodeSpec, OutputSpec, exec, split_port};
 use crate::node::{NodeContext, run_node};
 use serde::de::DeserializeOwned;
 use std::cell::RefCell;
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// One node of a graph with its contract; what a validation hook reads.
@@ -64,11 +63,6 @@ impl<'g> NodeEntry<'g> {
             Some(v) => serde_json::from_value(v).map_err(|e| err(e.to_string())),
             None => Err(err("not set in the graph and without a default".into())),
         }
-    }
-
-    /// A path param, relative to the graph file's directory.
-    pub fn path_param(&self, name: &str) -> Result<PathBuf> {
-        Ok(self.graph.dir().join(self.param::<String>(name)?))
     }
 
     /// The declared output that input `name` is connected to (`None` when unconnected).

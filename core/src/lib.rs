@@ -5,6 +5,7 @@
 //! - [`contract`]: what a node accepts and produces.
 //! - [`transport`]: iceoryx2 services derived from the graph.
 //! - [`node`]: the SDK node authors write against.
+//! - [`params`]: a node's param struct, from which its contract's params are derived.
 //! - [`entry`]: a node's graph entry read without starting it, and its validation hook.
 //! - [`supervisor`]: starts, watches and restarts node processes.
 //! - [`counters`]: exact per-port frame accounting that survives a node's death.
@@ -18,6 +19,7 @@ pub mod error;
 pub mod graph;
 pub mod logging;
 pub mod node;
+pub mod params;
 pub mod stats;
 pub mod supervisor;
 pub mod tensor;
@@ -25,6 +27,9 @@ pub mod transport;
 pub mod wire;
 
 pub use error::{Error, Result};
+
+// `#[derive(Params)]` names `::gradeflow_core`, in this crate's own tests too.
+extern crate self as gradeflow_core;
 
 /// What a node author needs.
 pub mod prelude {
@@ -35,5 +40,6 @@ pub mod prelude {
     pub use crate::node::{
         FrameMeta, InputEvent, InputSet, Inputs, NodeContext, Output, Received, run_node,
     };
+    pub use crate::params::Params;
     pub use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
 }

@@ -16,6 +16,7 @@ use gradeflow_core::graph::{OutputSpec, split_port};
 use gradeflow_core::prelude::*;
 use gradeflow_core::wire;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -23,50 +24,44 @@ use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority};
 
+#[derive(Params)]
+struct BridgeParams {
+    /// Zenoh endpoints to listen on (loopback by default)
+    #[param(default = vec![DEFAULT_ENDPOINT])]
+    listen: Vec<String>,
+    /// Zenoh endpoints to connect to (a router, another host)
+    #[param(default)]
+    connect: Vec<String>,
+    /// Zenoh json5 config file (TLS, authentication, access control), relative to the graph
+    #[param(path, need_not_exist)]
+    zenoh_config: Option<PathBuf>,
+    /// formats per port, e.g. { "diffusion/depth" = ["raw", "image", "preview"] }; others by
+    /// dtype and shape
+    #[param(default)]
+    formats: BTreeMap<String, Vec<String>>,
+    /// rate limits per format (raw, image, preview, json) or per key suffix
+    /// ("diffusion/depth/preview")
+    #[param(default = BTreeMap::from([("preview".into(), 2.0)]))]
+    max_hz: BTreeMap<String, f64>,
+    /// far end of the depth preview colour map
+    #[param(above = 0.0, default = 11.18)]
+    max_depth_m: f32,
+    /// sending end of a multi-host link: raw only, lossless, waits for importers (set by the
+    /// supervisor)
+    #[param(default = false)]
+    link: bool,
+    /// link: hosts that read each port (set by the supervisor)
+    #[param(default)]
+    importers: BTreeMap<String, Vec<String>>,
+}
+
 fn main() -> ExitCode {
     let contract = Contract::new(
         "gradeflow-bridge",
         "republishes its inputs over Zenoh for remote monitors and hosts",
     )
     .any_inputs()
-    .param(
-        ParamContract::array("listen")
-            .default(serde_json::json!([DEFAULT_ENDPOINT]))
-            .help("Zenoh endpoints to listen on (loopback by default)"),
-    )
-    .param(
-        ParamContract::array("connect")
-            .default(serde_json::json!([]))
-            .help("Zenoh endpoints to connect to (a router, another host)"),
-    )
-    .param(
-        ParamContract::string("zenoh_config")
-            .default("")
-            .help("Zenoh json5 config file (TLS, authentication, access control), relative to the graph"),
-    )
-    .param(
-        ParamContract::table("formats")
-            .default(serde_json::json!({}))
-            .help("formats per port, e.g. { \"diffusion/depth\" = [\"raw\", \"image\", \"preview\"] }; others by dtype and shape"),
-    )
-    .param(
-        ParamContract::table("max_hz")
-            .default(serde_json::json!({ "preview": 2.0 }))
-            .help("rate limits per format (raw, image, preview, json) or per key suffix (\"diffusion/depth/preview\")"),
-    )
-    .param(
-        ParamContract::float("max_depth_m").above(0.0)
-            .default(11.18)
-            .help("far end of the depth preview colour map"),
-    )
-    .param(ParamContract::bool("link").default(false).help(
-        "sending end of a multi-host link: raw only, lossless, waits for importers (set by the supervisor)",
-    ))
-    .param(
-        ParamContract::table("importers")
-            .default(serde_json::json!({}))
-            .help("link: hosts that read each port (set by the supervisor)"),
-    );
+    .params::<BridgeParams>();
     run_node(contract, bridge)
 }
 
@@ -95,11 +90,17 @@ fn param_error(name: &str, message: impl Into<String>) -> Error {
 }
 
 fn bridge(ctx: &mut NodeContext) -> Result<()> {
-    let link: bool = ctx.param("link")?;
+    let BridgeParams {
+        listen,
+        connect,
+        zenoh_config,
+        formats: formats_param,
+        max_hz,
+        max_depth_m: max_depth,
+        link,
+        importers,
+    } = ctx.params()?;
     let graph = ctx.graph().name().to_string();
-    let formats_param: BTreeMap<String, Vec<String>> = ctx.param("formats")?;
-    let max_hz: BTreeMap<String, f64> = ctx.param("max_hz")?;
-    let max_depth: f32 = ctx.param("max_depth_m")?;
 
     // input name -> port, and each port's declared spec
     let mut inputs: BTreeMap<String, String> = BTreeMap::new();
@@ -145,9 +146,13 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
         }
     }
 
-    let session = ZenohOptions::from_params(ctx, ctx.param("listen")?)?
-        .open()
-        .map_err(Error::Usage)?;
+    let session = ZenohOptions {
+        config: zenoh_config,
+        listen,
+        connect,
+    }
+    .open()
+    .map_err(Error::Usage)?;
     let mut channels = vec![];
     for (port, spec) in &ports {
         let formats = match formats_param.get(port) {
@@ -270,7 +275,6 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
         ctx.inputs_unaligned()?.polled(MONITOR_POLL)
     };
     if link {
-        let importers: BTreeMap<String, Vec<String>> = ctx.param("importers")?;
         if !wait_for_importers(ctx, &session, &graph, &importers) {
             return Ok(());
         }

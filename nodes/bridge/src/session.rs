@@ -21,20 +21,6 @@ fn json_list(v: &[String]) -> String {
 }
 
 impl ZenohOptions {
-    /// The options in a node's params: `zenoh_config` (a file relative to the graph, or
-    /// empty for the defaults) and `connect`; the node chooses what it listens on.
-    pub fn from_params(
-        ctx: &gradeflow_core::node::NodeContext,
-        listen: Vec<String>,
-    ) -> gradeflow_core::Result<ZenohOptions> {
-        let config: String = ctx.param("zenoh_config")?;
-        Ok(ZenohOptions {
-            config: (!config.is_empty()).then(|| ctx.graph().dir().join(config)),
-            listen,
-            connect: ctx.param("connect")?,
-        })
-    }
-
     pub fn config(&self) -> Result<zenoh::Config, String> {
         let mut c = match &self.config {
             Some(p) => zenoh::Config::from_file(p)

@@ -13,7 +13,52 @@ use gradeflow_camera::replay::{ImageSequence, read_timestamps};
 use gradeflow_camera::{Camera, Intrinsics};
 use gradeflow_core::prelude::*;
 use gradeflow_scene::Building;
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct CameraParams {
+    /// sim: render the simulated scene; replay: recorded images matched to a radar session
+    #[param(default = "sim", one_of = ["sim", "replay"])]
+    mode: String,
+    /// frames per second
+    #[param(min = 0.0, default = 10.0)]
+    rate_hz: f64,
+    /// building seed (use the radar's)
+    #[param(min = 0.0, default = 0)]
+    building: u64,
+    /// scene time per frame id (use the radar's)
+    #[param(above = 0.0, default = 10.0)]
+    scene_fps: f64,
+    #[param(min = 1.0, default = 256)]
+    width: u32,
+    #[param(min = 1.0, default = 128)]
+    height: u32,
+    /// horizontal field of view
+    #[param(above = 0.0, below = 180.0, default = 90.0)]
+    hfov_deg: f32,
+    /// depth beyond this is invalid (the radar's range)
+    #[param(above = 0.0, default = 11.18)]
+    max_depth: f32,
+    /// peak smoke extinction in 1/m; 0 = never smoky
+    #[param(min = 0.0, default = 0.32)]
+    max_beta: f32,
+    /// replay: directory of PNG/JPEG images with a `ts` file
+    #[param(path)]
+    path: Option<PathBuf>,
+    /// replay: the radar session's `ts` file the images are matched to
+    #[param(path)]
+    radar_ts: Option<PathBuf>,
+    /// replay: largest radar–image time difference
+    #[param(min = 0.0, default = 50.0)]
+    tolerance_ms: f64,
+    /// replay: 1 = recorded speed, 0 = as fast as possible
+    #[param(min = 0.0, default = 1.0)]
+    speed: f64,
+    /// replay: start over at the end
+    #[param(default = false)]
+    r#loop: bool,
+}
 
 fn main() -> ExitCode {
     let hw = |c: u64| {
@@ -27,73 +72,7 @@ fn main() -> ExitCode {
         "gradeflow-camera",
         "RGB, ground-truth depth and smoke reading of the simulated scene",
     )
-    .param(ParamContract::string("mode").default("sim").help("sim"))
-    .param(
-        ParamContract::float("rate_hz")
-            .min(0.0)
-            .default(10.0)
-            .help("frames per second"),
-    )
-    .param(
-        ParamContract::int("building")
-            .min(0.0)
-            .default(0)
-            .help("building seed (use the radar's)"),
-    )
-    .param(
-        ParamContract::float("scene_fps")
-            .above(0.0)
-            .default(10.0)
-            .help("scene time per frame id (use the radar's)"),
-    )
-    .param(ParamContract::int("width").min(1.0).default(256))
-    .param(ParamContract::int("height").min(1.0).default(128))
-    .param(
-        ParamContract::float("hfov_deg")
-            .above(0.0)
-            .below(180.0)
-            .default(90.0)
-            .help("horizontal field of view"),
-    )
-    .param(
-        ParamContract::float("max_depth")
-            .above(0.0)
-            .default(11.18)
-            .help("depth beyond this is invalid (the radar's range)"),
-    )
-    .param(
-        ParamContract::float("max_beta")
-            .min(0.0)
-            .default(0.32)
-            .help("peak smoke extinction in 1/m; 0 = never smoky"),
-    )
-    .param(
-        ParamContract::path("path")
-            .default("")
-            .help("replay: directory of PNG/JPEG images with a `ts` file"),
-    )
-    .param(
-        ParamContract::path("radar_ts")
-            .default("")
-            .help("replay: the radar session's `ts` file the images are matched to"),
-    )
-    .param(
-        ParamContract::float("tolerance_ms")
-            .min(0.0)
-            .default(50.0)
-            .help("replay: largest radar–image time difference"),
-    )
-    .param(
-        ParamContract::float("speed")
-            .min(0.0)
-            .default(1.0)
-            .help("replay: 1 = recorded speed, 0 = as fast as possible"),
-    )
-    .param(
-        ParamContract::bool("loop")
-            .default(false)
-            .help("replay: start over at the end"),
-    )
+    .params::<CameraParams>()
     .output(PortContract::new("rgb").dtype(DType::U8).shape(hw(3)))
     .output(
         PortContract::new("clear")
@@ -120,10 +99,10 @@ fn main() -> ExitCode {
             .optional(),
     );
     run_node(contract, |ctx| {
-        let mode: String = ctx.param("mode")?;
-        match mode.as_str() {
-            "sim" => run_sim(ctx),
-            "replay" => run_replay(ctx),
+        let p: CameraParams = ctx.params()?;
+        match p.mode.as_str() {
+            "sim" => run_sim(ctx, &p),
+            "replay" => run_replay(ctx, &p),
             other => Err(Error::Param {
                 name: "mode".into(),
                 message: format!("unknown mode {other:?} (sim, replay)"),
@@ -132,12 +111,12 @@ fn main() -> ExitCode {
     })
 }
 
-fn run_sim(ctx: &mut NodeContext) -> Result<()> {
-    let (w, h): (usize, usize) = (ctx.param("width")?, ctx.param("height")?);
-    let k = Intrinsics::with_hfov(w, h, ctx.param("hfov_deg")?);
-    let camera = Camera::new(k, ctx.param("max_depth")?);
-    let building = Building::generate(ctx.param("building")?);
-    let (fps, max_beta): (f64, f32) = (ctx.param("scene_fps")?, ctx.param("max_beta")?);
+fn run_sim(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
+    let (w, h) = (p.width as usize, p.height as usize);
+    let k = Intrinsics::with_hfov(w, h, p.hfov_deg);
+    let camera = Camera::new(k, p.max_depth);
+    let building = Building::generate(p.building);
+    let (fps, max_beta) = (p.scene_fps, p.max_beta);
     let rgb = ctx.output("rgb")?;
     let optional = |name: &str| {
         ctx.spec()
@@ -151,7 +130,7 @@ fn run_sim(ctx: &mut NodeContext) -> Result<()> {
     let smoke_out = optional("smoke")?;
     let clear = optional("clear")?;
     let (hu, wu) = (h as u64, w as u64);
-    let mut pacer = ctx.pacer(ctx.param("rate_hz")?);
+    let mut pacer = ctx.pacer(p.rate_hz);
     while let Some(mut meta) = ctx.next_frame(&mut pacer) {
         let scene = building.snapshot(meta.frame_id, fps, camera.max_depth + 1.0);
         let (smoke, r) = camera.render_scheduled(&scene, max_beta);
@@ -175,7 +154,7 @@ fn run_sim(ctx: &mut NodeContext) -> Result<()> {
     Ok(())
 }
 
-fn run_replay(ctx: &mut NodeContext) -> Result<()> {
+fn run_replay(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
     let param_err = |name: &str, message: String| Error::Param {
         name: name.into(),
         message,
@@ -188,26 +167,21 @@ fn run_replay(ctx: &mut NodeContext) -> Result<()> {
             ));
         }
     }
-    let path: String = ctx.param("path")?;
-    let radar_ts: String = ctx.param("radar_ts")?;
-    if path.is_empty() || radar_ts.is_empty() {
+    let (Some(path), Some(radar_ts)) = (&p.path, &p.radar_ts) else {
         return Err(param_err(
             "path",
             "replay needs `path` (images) and `radar_ts` (the radar session's ts)".into(),
         ));
-    }
-    let dir = ctx.graph().dir().to_path_buf();
-    let seq =
-        ImageSequence::open(&dir.join(&path)).map_err(|e| param_err("path", e.to_string()))?;
-    let radar =
-        read_timestamps(&dir.join(&radar_ts)).map_err(|e| param_err("radar_ts", e.to_string()))?;
+    };
+    let seq = ImageSequence::open(path).map_err(|e| param_err("path", e.to_string()))?;
+    let radar = read_timestamps(radar_ts).map_err(|e| param_err("radar_ts", e.to_string()))?;
     if radar.is_empty() {
         return Err(param_err("radar_ts", "no radar timestamps".into()));
     }
-    let (w, h): (u32, u32) = (ctx.param("width")?, ctx.param("height")?);
-    let tolerance = ctx.param::<f64>("tolerance_ms")? / 1e3;
+    let (w, h) = (p.width, p.height);
+    let tolerance = p.tolerance_ms / 1e3;
     let rgb = ctx.output("rgb")?;
-    let mut clock = ctx.replay_clock(radar.clone(), 0.05, ctx.param("speed")?, ctx.param("loop")?);
+    let mut clock = ctx.replay_clock(radar.clone(), 0.05, p.speed, p.r#loop);
     let (mut replayed, mut unmatched) = (0u64, 0u64);
     while let Some((id, i)) = ctx.next_record(&mut clock) {
         replayed = id + 1;

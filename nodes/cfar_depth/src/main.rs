@@ -8,6 +8,39 @@ use gradeflow_radar::FmcwConfig;
 use num_complex::Complex32;
 use std::process::ExitCode;
 
+#[derive(Params)]
+struct CfarDepthParams {
+    /// caso (smallest-of) or ca (cell-averaging)
+    #[param(default = "caso", one_of = ["caso", "ca"])]
+    cfar: String,
+    /// training cells per side: [range, doppler]
+    #[param(min = 0.0, default = pair(CfarParams::default().train))]
+    train: [usize; 2],
+    /// guard cells per side: [range, doppler]
+    #[param(min = 0.0, default = pair(CfarParams::default().guard))]
+    guard: [usize; 2],
+    /// power over noise: [range, doppler]
+    #[param(above = 0.0, default = pair(CfarParams::default().threshold).map(f64::from))]
+    threshold: [f32; 2],
+    #[param(min = 1.0, default = 256)]
+    width: usize,
+    #[param(min = 1.0, default = 128)]
+    height: usize,
+    /// the camera's horizontal field of view
+    #[param(above = 0.0, below = 180.0, default = 90.0)]
+    hfov_deg: f32,
+    /// pixels each point covers around it
+    #[param(min = 0.0, default = 2)]
+    splat: usize,
+    /// fill holes from the nearest point in the row
+    #[param(default = true)]
+    fill: bool,
+}
+
+fn pair<T>((a, b): (T, T)) -> [T; 2] {
+    [a, b]
+}
+
 fn main() -> ExitCode {
     let radar = FmcwConfig::grt_indoor();
     let raw: Vec<Dim> = radar
@@ -15,54 +48,11 @@ fn main() -> ExitCode {
         .iter()
         .map(|&d| Dim::Fixed(d as u64))
         .collect();
-    let d = CfarParams::default();
     let contract = Contract::new(
         "gradeflow-cfar-depth",
         "CFAR point cloud projected into the camera's depth grid",
     )
-    .param(
-        ParamContract::string("cfar")
-            .default("caso")
-            .help("caso (smallest-of) or ca (cell-averaging)"),
-    )
-    .param(
-        ParamContract::array("train")
-            .min(0.0)
-            .default([d.train.0, d.train.1])
-            .help("training cells per side: [range, doppler]"),
-    )
-    .param(
-        ParamContract::array("guard")
-            .min(0.0)
-            .default([d.guard.0, d.guard.1])
-            .help("guard cells per side: [range, doppler]"),
-    )
-    .param(
-        ParamContract::array("threshold")
-            .above(0.0)
-            .default([d.threshold.0, d.threshold.1])
-            .help("power over noise: [range, doppler]"),
-    )
-    .param(ParamContract::int("width").min(1.0).default(256))
-    .param(ParamContract::int("height").min(1.0).default(128))
-    .param(
-        ParamContract::float("hfov_deg")
-            .above(0.0)
-            .below(180.0)
-            .default(90.0)
-            .help("the camera's horizontal field of view"),
-    )
-    .param(
-        ParamContract::int("splat")
-            .min(0.0)
-            .default(2)
-            .help("pixels each point covers around it"),
-    )
-    .param(
-        ParamContract::bool("fill")
-            .default(true)
-            .help("fill holes from the nearest point in the row"),
-    )
+    .params::<CfarDepthParams>()
     .input(PortContract::new("raw").dtype(DType::C32).shape(raw))
     .output(
         PortContract::new("depth")
@@ -70,7 +60,8 @@ fn main() -> ExitCode {
             .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
     );
     run_node(contract, |ctx| {
-        let kind = match ctx.param::<String>("cfar")?.as_str() {
+        let p: CfarDepthParams = ctx.params()?;
+        let kind = match p.cfar.as_str() {
             "caso" => CfarKind::SmallestOf,
             "ca" => CfarKind::CellAveraging,
             other => {
@@ -80,20 +71,16 @@ fn main() -> ExitCode {
                 });
             }
         };
-        let pair = |name: &str| -> Result<(usize, usize)> {
-            let v: [usize; 2] = ctx.param(name)?;
-            Ok((v[0], v[1]))
-        };
-        let threshold: [f32; 2] = ctx.param("threshold")?;
+        let [train, guard] = [p.train, p.guard].map(|[a, b]| (a, b));
         let params = CfarParams {
             kind,
-            train: pair("train")?,
-            guard: pair("guard")?,
-            threshold: (threshold[0], threshold[1]),
-            ..d
+            train,
+            guard,
+            threshold: (p.threshold[0], p.threshold[1]),
+            ..CfarParams::default()
         };
-        let (w, h): (usize, usize) = (ctx.param("width")?, ctx.param("height")?);
-        let fx = w as f32 / 2.0 / (ctx.param::<f32>("hfov_deg")?.to_radians() / 2.0).tan();
+        let (w, h) = (p.width, p.height);
+        let fx = w as f32 / 2.0 / (p.hfov_deg.to_radians() / 2.0).tan();
         let grid = Grid {
             width: w,
             height: h,
@@ -102,7 +89,7 @@ fn main() -> ExitCode {
             cx: w as f32 / 2.0,
             cy: h as f32 / 2.0,
         };
-        let (splat, fill): (usize, bool) = (ctx.param("splat")?, ctx.param("fill")?);
+        let (splat, fill) = (p.splat, p.fill);
         let mut cfar =
             CfarDepth::new(radar.clone(), params).map_err(|e| Error::Usage(e.to_string()))?;
         let out = ctx.output("depth")?;

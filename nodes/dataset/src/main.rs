@@ -8,7 +8,26 @@
 use gradeflow_core::prelude::*;
 use gradeflow_dataset::FrameArray;
 use gradeflow_fft::{Complex32, iq_from_iiqq_into};
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct DatasetParams {
+    /// the split's directory (meta.json and the .npy arrays)
+    #[param(path)]
+    path: PathBuf,
+    /// first frame index
+    #[param(min = 0.0, default = 0)]
+    start: u64,
+    /// frames to replay (0: to the end)
+    #[param(min = 0.0, default = 0)]
+    frames: u64,
+    /// 0: as fast as the consumers take them (use lossless inputs)
+    #[param(min = 0.0, default = 0.0)]
+    rate_hz: f64,
+    #[param(default = false)]
+    r#loop: bool,
+}
 
 /// (output, file, numpy dtype, our dtype)
 const ARRAYS: [(&str, &str, &str, DType); 7] = [
@@ -26,39 +45,18 @@ fn main() -> ExitCode {
         "gradeflow-dataset",
         "replays a `gradeflow simulate` split (.npy) frame by frame",
     )
-    .param(
-        ParamContract::path("path")
-            .required()
-            .help("the split's directory (meta.json and the .npy arrays)"),
-    )
-    .param(
-        ParamContract::int("start")
-            .min(0.0)
-            .default(0)
-            .help("first frame index"),
-    )
-    .param(
-        ParamContract::int("frames")
-            .min(0.0)
-            .default(0)
-            .help("frames to replay (0: to the end)"),
-    )
-    .param(
-        ParamContract::float("rate_hz")
-            .min(0.0)
-            .default(0.0)
-            .help("0: as fast as the consumers take them (use lossless inputs)"),
-    )
-    .param(ParamContract::bool("loop").default(false));
+    .params::<DatasetParams>();
     for (name, _, _, dtype) in ARRAYS {
         contract = contract.output(PortContract::new(name).dtype(dtype).optional());
     }
     run_node(contract, |ctx| {
-        let dir = ctx.graph().dir().join(ctx.param::<String>("path")?);
-        let start: u64 = ctx.param("start")?;
-        let limit: u64 = ctx.param("frames")?;
-        let rate: f64 = ctx.param("rate_hz")?;
-        let looping: bool = ctx.param("loop")?;
+        let DatasetParams {
+            path: dir,
+            start,
+            frames: limit,
+            rate_hz: rate,
+            r#loop: looping,
+        } = ctx.params()?;
         let data_error = |e: gradeflow_dataset::DatasetError| Error::Contract(e.to_string());
         let mut streams = Vec::new();
         for (name, file, descr, _) in ARRAYS {

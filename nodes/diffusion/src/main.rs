@@ -4,16 +4,33 @@
 use gradeflow_core::prelude::*;
 use gradeflow_diffusion::scheduler::SchedulerError;
 use gradeflow_diffusion::{CheckedModels, DiffusionError, ModelFiles};
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct DiffusionParams {
+    /// directory with vae_encoder/vae_decoder/unet.onnx, scheduler_config.json,
+    /// depth_normalization.json
+    #[param(path, default = "models/grade-sim")]
+    models: PathBuf,
+    /// DDIM steps
+    #[param(min = 1.0, default = 8)]
+    steps: usize,
+    /// noise seed; each frame draws from (seed, frame id)
+    #[param(min = 0.0, default = 0)]
+    seed: u64,
+}
 
 /// The model directory read and checked against the contract and the graph's ports, with
 /// the steps and seed: what `gradeflow check` asks and the start runs. The U-Net's
 /// guidance inputs are declared as the parts of `guidance`, so the RGB branch must pack the
 /// same names and shapes in the same order.
 fn read_models(entry: &NodeEntry) -> Result<(CheckedModels, usize, u64), Refusal> {
-    let dir = entry.path_param("models")?;
-    let steps: usize = entry.param("steps")?;
-    let seed: u64 = entry.param("seed")?;
+    let DiffusionParams {
+        models: dir,
+        steps,
+        seed,
+    } = entry.params()?;
     let checked = CheckedModels::read(&ModelFiles::in_dir(&dir), steps).map_err(|e| match e {
         DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
             Refusal::param("steps", e.to_string())
@@ -37,21 +54,12 @@ fn main() -> ExitCode {
         "gradeflow-diffusion",
         "radar-conditioned latent diffusion (DDIM) refining metric depth",
     )
-    .param(
-        ParamContract::path("models")
-            .default("models/grade-sim")
-            .help("directory with vae_encoder/vae_decoder/unet.onnx, scheduler_config.json, depth_normalization.json"),
+    .params::<DiffusionParams>()
+    .input(
+        PortContract::new("radar_depth")
+            .dtype(DType::F32)
+            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
     )
-    .param(ParamContract::int("steps").min(1.0).default(8).help("DDIM steps"))
-    .param(
-        ParamContract::int("seed").min(0.0)
-            .default(0)
-            .help("noise seed; each frame draws from (seed, frame id)"),
-    )
-    .input(PortContract::new("radar_depth").dtype(DType::F32).shape(vec![
-        Dim::Symbol("H".into()),
-        Dim::Symbol("W".into()),
-    ]))
     .input(
         PortContract::new("guidance")
             .dtype(DType::F32)

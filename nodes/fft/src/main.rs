@@ -13,39 +13,44 @@ use gradeflow_fft::{
 };
 use std::process::ExitCode;
 
+/// The node's params; the contract refuses negative sizes.
+#[derive(Params)]
+struct FftParams {
+    /// unit-mean Hann window on range before its FFT
+    #[param(default = false)]
+    range_window: bool,
+    /// unit-mean Hann window on Doppler before its FFT
+    #[param(default = false)]
+    doppler_window: bool,
+    /// unit-mean Hann window on elevation and azimuth before its FFT
+    #[param(default = false)]
+    angle_window: bool,
+    /// zero-pad range to this many bins (0 = no padding)
+    #[param(default = 0, min = 0)]
+    range_size: usize,
+    /// zero-pad Doppler to this many bins (0 = no padding)
+    #[param(default = 0, min = 0)]
+    doppler_size: usize,
+    /// zero-pad elevation (2 rows) to this many bins (0 = no padding)
+    #[param(default = 0, min = 0)]
+    elevation_size: usize,
+    /// zero-pad azimuth (8 columns) to this many bins (0 = no padding)
+    #[param(default = 0, min = 0)]
+    azimuth_size: usize,
+    /// "linear": scale·|X| (GRADE); "sqrt": scale·sqrt(|X|) (GRT)
+    #[param(default = "linear", one_of = ["linear", "sqrt"])]
+    magnitude: String,
+    /// multiplies the magnitude channel
+    #[param(default = 1e-3, above = 0)]
+    scale: f64,
+}
+
 fn main() -> ExitCode {
-    let window = |name: &str, axis: &str| {
-        ParamContract::bool(name)
-            .default(false)
-            .help(&format!("unit-mean Hann window on {axis} before its FFT"))
-    };
-    let size = |name: &str, axis: &str| {
-        ParamContract::int(name).default(0).min(0.0).help(&format!(
-            "zero-pad {axis} to this many bins (0 = no padding)"
-        ))
-    };
     let contract = Contract::new(
         "gradeflow-fft",
         "AWR1843Boost range/Doppler/angle FFTs to a magnitude-phase spectrum",
     )
-    .param(window("range_window", "range"))
-    .param(window("doppler_window", "Doppler"))
-    .param(window("angle_window", "elevation and azimuth"))
-    .param(size("range_size", "range"))
-    .param(size("doppler_size", "Doppler"))
-    .param(size("elevation_size", "elevation (2 rows)"))
-    .param(size("azimuth_size", "azimuth (8 columns)"))
-    .param(
-        ParamContract::string("magnitude")
-            .default("linear")
-            .help("\"linear\": scale·|X| (GRADE); \"sqrt\": scale·sqrt(|X|) (GRT)"),
-    )
-    .param(
-        ParamContract::float("scale")
-            .default(1e-3)
-            .above(0.0)
-            .help("multiplies the magnitude channel"),
-    )
+    .params::<FftParams>()
     .input(PortContract::new("raw").dtype(DType::C32).shape(vec![
         sym("D"),
         fixed(TX),
@@ -60,8 +65,9 @@ fn main() -> ExitCode {
         fixed(2),
     ]));
     run_node(contract, |ctx| {
-        let config = config(ctx)?;
-        let repr = representation(ctx)?;
+        let p: FftParams = ctx.params()?;
+        let config = config(&p);
+        let repr = representation(&p)?;
         let out = ctx.output("spectrum")?;
         let mut fft = match declared_input(ctx) {
             Some([chirps, samples]) => Some(Fft::new(chirps, samples, &config, out.spec())?),
@@ -153,45 +159,39 @@ impl Fft {
     }
 }
 
-fn config(ctx: &NodeContext) -> Result<Config> {
-    // The contract refuses negative sizes.
-    let size = |name: &str| -> Result<Option<usize>> {
-        let v: usize = ctx.param(name)?;
-        Ok((v != 0).then_some(v))
-    };
+fn config(p: &FftParams) -> Config {
+    let size = |v: usize| (v != 0).then_some(v);
     // One switch for both angle axes (on the unpadded 2-row elevation axis the window is
     // flat anyway: xwr's hanning(4)[1:-1] is [0.75, 0.75]).
-    let angle_window: bool = ctx.param("angle_window")?;
-    Ok(Config {
+    Config {
         range: AxisOptions {
-            window: ctx.param("range_window")?,
-            size: size("range_size")?,
+            window: p.range_window,
+            size: size(p.range_size),
         },
         doppler: AxisOptions {
-            window: ctx.param("doppler_window")?,
-            size: size("doppler_size")?,
+            window: p.doppler_window,
+            size: size(p.doppler_size),
         },
         elevation: AxisOptions {
-            window: angle_window,
-            size: size("elevation_size")?,
+            window: p.angle_window,
+            size: size(p.elevation_size),
         },
         azimuth: AxisOptions {
-            window: angle_window,
-            size: size("azimuth_size")?,
+            window: p.angle_window,
+            size: size(p.azimuth_size),
         },
-    })
+    }
 }
 
-fn representation(ctx: &NodeContext) -> Result<Representation> {
-    let name: String = ctx.param("magnitude")?;
-    let magnitude = Magnitude::from_name(&name).ok_or_else(|| Error::Param {
+fn representation(p: &FftParams) -> Result<Representation> {
+    let name = &p.magnitude;
+    let magnitude = Magnitude::from_name(name).ok_or_else(|| Error::Param {
         name: "magnitude".into(),
         message: format!("{name:?} is neither \"linear\" nor \"sqrt\""),
     })?;
-    let scale: f64 = ctx.param("scale")?;
     Ok(Representation {
         magnitude,
-        scale: scale as f32,
+        scale: p.scale as f32,
     })
 }
 

@@ -12,35 +12,40 @@ use gradeflow_mcap::view::{self, ViewsEntry};
 use std::collections::BTreeMap;
 use std::process::ExitCode;
 
+#[derive(Params)]
+struct FoxgloveParams {
+    /// address to listen on (0.0.0.0 for other machines)
+    #[param(default = "127.0.0.1")]
+    host: String,
+    /// TCP port
+    #[param(min = 0.0, max = 65535.0, default = 8765)]
+    port: u16,
+    /// Foxglove views per port, e.g. { "camera/depth" = ["raw_image", { kind = "point_cloud",
+    /// intrinsics = "camera/intrinsics" }] }
+    #[param(default)]
+    views: BTreeMap<String, ViewsEntry>,
+    /// views chosen by dtype and shape for ports without a `views` entry
+    #[param(default = true)]
+    auto_views: bool,
+}
+
 fn main() -> ExitCode {
     let contract = Contract::new(
         "gradeflow-foxglove",
         "serves its inputs live to Foxglove over the Foxglove WebSocket protocol",
     )
     .any_inputs()
-    .param(
-        ParamContract::string("host")
-            .default("127.0.0.1")
-            .help("address to listen on (0.0.0.0 for other machines)"),
-    )
-    .param(ParamContract::int("port").range(0.0, 65535.0).default(8765).help("TCP port"))
-    .param(
-        ParamContract::table("views")
-            .default(serde_json::json!({}))
-            .help("Foxglove views per port, e.g. { \"camera/depth\" = [\"raw_image\", { kind = \"point_cloud\", intrinsics = \"camera/intrinsics\" }] }"),
-    )
-    .param(
-        ParamContract::bool("auto_views")
-            .default(true)
-            .help("views chosen by dtype and shape for ports without a `views` entry"),
-    );
+    .params::<FoxgloveParams>();
     run_node(contract, serve)
 }
 
 fn serve(ctx: &mut NodeContext) -> Result<()> {
-    let host: String = ctx.param("host")?;
-    let port: u16 = ctx.param("port")?;
-    let views: BTreeMap<String, ViewsEntry> = ctx.param("views")?;
+    let FoxgloveParams {
+        host,
+        port,
+        views,
+        auto_views,
+    } = ctx.params()?;
     let mut inputs: BTreeMap<String, String> = BTreeMap::new();
     let mut ports: Vec<(String, OutputSpec)> = vec![];
     for (name, input) in &ctx.spec().inputs {
@@ -59,7 +64,7 @@ fn serve(ctx: &mut NodeContext) -> Result<()> {
             ports.push((p, spec));
         }
     }
-    let plan = view::plan(&ports, &views, ctx.param("auto_views")?).map_err(|e| Error::Param {
+    let plan = view::plan(&ports, &views, auto_views).map_err(|e| Error::Param {
         name: "views".into(),
         message: e,
     })?;

@@ -21,7 +21,7 @@ use foxglove::messages::{
 };
 use gradeflow_core::graph::{Dim, OutputSpec};
 use gradeflow_core::tensor::{DType, TensorHeader};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 
 /// Largest tensor shown as JSON.
@@ -59,22 +59,22 @@ pub struct View {
     frame: String,
 }
 
-/// One entry of the `views` param.
-#[derive(Debug, Deserialize)]
+/// One entry of the `views` param (serialisable, as the contract states its default).
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum ViewsEntry {
     One(ViewItem),
     Many(Vec<ViewItem>),
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum ViewItem {
     Kind(String),
     Table(ViewTable),
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ViewTable {
     kind: String,
@@ -86,7 +86,7 @@ pub struct ViewTable {
     fields: Vec<String>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum IntrinsicsParam {
     Fixed([f32; 4]),

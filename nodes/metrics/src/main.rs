@@ -15,6 +15,7 @@ use gradeflow_onnx::ModelFile;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -28,6 +29,28 @@ struct FrameReport<'a> {
     beta: Option<f32>,
     methods: &'a BTreeMap<String, FrameMetrics>,
     running: BTreeMap<&'a str, BTreeMap<&'static str, gradeflow_metrics::summary::GroupSummary>>,
+}
+
+#[derive(Params)]
+struct MetricsParams {
+    /// SSIM/GE normalise by [0, max]; a missing prediction pixel counts as max
+    #[param(above = 0.0, default = 11.18)]
+    max_depth_m: f32,
+    /// CD and MHD back-project every n-th row and column
+    #[param(min = 1.0, default = 2)]
+    cloud_stride: usize,
+    /// IR readings below this are clear air (the simulator's baseline is 400)
+    #[param(min = 0.0, default = 500.0)]
+    clear_below_ir: f32,
+    /// LPIPS ONNX network (inputs in0, in1 [1, 3, H, W] in [-1, 1]); empty: LPIPS unavailable
+    #[param(path)]
+    lpips: Option<PathBuf>,
+    /// append every frame's document to this JSON-lines file (what `gradeflow eval` reads)
+    #[param(default)]
+    frames: String,
+    /// write the final medians and IQRs per method and condition to this JSON file
+    #[param(default)]
+    report: String,
 }
 
 /// What the node needs from its graph entry before the first frame: the ground truth
@@ -46,13 +69,10 @@ fn validate(entry: &NodeEntry) -> Result<Option<Lpips<ModelFile>>, Refusal> {
                     .into(),
         });
     }
-    let path: String = entry.param("lpips")?;
-    if path.is_empty() {
+    let Some(path) = entry.params::<MetricsParams>()?.lpips else {
         return Ok(None);
-    }
-    Lpips::read(&entry.path_param("lpips")?)
-        .map(Some)
-        .map_err(|e| e.refusal("lpips"))
+    };
+    Lpips::read(&path).map(Some).map_err(|e| e.refusal("lpips"))
 }
 
 /// The inputs that are predictions to score, named after their method.
@@ -70,48 +90,20 @@ fn main() -> ExitCode {
         "MAE, AbsRel, SSIM, LPIPS, CD, MHD and GE of each prediction, per smoke condition",
     )
     .any_inputs()
-    .param(
-        ParamContract::float("max_depth_m")
-            .above(0.0)
-            .default(11.18)
-            .help("SSIM/GE normalise by [0, max]; a missing prediction pixel counts as max"),
-    )
-    .param(
-        ParamContract::int("cloud_stride")
-            .min(1.0)
-            .default(2)
-            .help("CD and MHD back-project every n-th row and column"),
-    )
-    .param(
-        ParamContract::float("clear_below_ir")
-            .min(0.0)
-            .default(500.0)
-            .help("IR readings below this are clear air (the simulator's baseline is 400)"),
-    )
-    .param(ParamContract::string("lpips").default("").help(
-        "LPIPS ONNX network (inputs in0, in1 [1, 3, H, W] in [-1, 1]); empty: LPIPS unavailable",
-    ))
-    .param(ParamContract::string("frames").default("").help(
-        "append every frame's document to this JSON-lines file (what `gradeflow eval` reads)",
-    ))
-    .param(
-        ParamContract::string("report")
-            .default("")
-            .help("write the final medians and IQRs per method and condition to this JSON file"),
-    )
+    .params::<MetricsParams>()
     .output(
         PortContract::new("metrics")
             .dtype(DType::U8)
             .shape(vec![Dim::Symbol("N".into())]),
     );
     run_node_validated(contract, validate, |ctx, lpips| {
+        let p: MetricsParams = ctx.params()?;
         let config = MetricsConfig {
-            max_depth_m: ctx.param::<f64>("max_depth_m")? as f32,
-            cloud_stride: ctx.param::<usize>("cloud_stride")?,
+            max_depth_m: p.max_depth_m,
+            cloud_stride: p.cloud_stride,
         };
-        let clear_below = ctx.param::<f64>("clear_below_ir")? as f32;
-        let report_path: String = ctx.param("report")?;
-        let frames_path: String = ctx.param("frames")?;
+        let clear_below = p.clear_below_ir;
+        let (report_path, frames_path) = (p.report, p.frames);
         let mut frames_out = if frames_path.is_empty() {
             None
         } else {

@@ -5,19 +5,22 @@ use gradeflow_core::prelude::*;
 use std::process::ExitCode;
 use std::time::Duration;
 
+#[derive(Params)]
+struct PassthroughParams {
+    /// simulated processing time per frame
+    // At most an hour, so the delay always fits a Duration.
+    #[param(default = 0.0, min = 0.0, max = 3_600_000.0)]
+    delay_ms: f64,
+}
+
 fn main() -> ExitCode {
     let contract = Contract::new("gradeflow-passthrough", "republishes its input unchanged")
-        .param(
-            ParamContract::float("delay_ms")
-                .default(0.0)
-                // At most an hour, so the delay always fits a Duration.
-                .range(0.0, 3_600_000.0)
-                .help("simulated processing time per frame"),
-        )
+        .params::<PassthroughParams>()
         .input(PortContract::new("in"))
         .output(PortContract::new("out").same_as("in"));
     run_node(contract, |ctx| {
-        let delay = Duration::from_secs_f64(ctx.param::<f64>("delay_ms")? / 1e3);
+        let p: PassthroughParams = ctx.params()?;
+        let delay = Duration::from_secs_f64(p.delay_ms / 1e3);
         let out = ctx.output("out")?;
         let mut inputs = ctx.inputs()?;
         while let Some(set) = inputs.recv()? {

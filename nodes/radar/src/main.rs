@@ -21,8 +21,76 @@ use gradeflow_radar::{FmcwConfig, LaneOrder};
 use gradeflow_scene::Building;
 use num_complex::Complex32;
 use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
+
+#[derive(Params)]
+struct RadarParams {
+    /// sim | replay | dca1000
+    #[param(default = "sim", one_of = ["sim", "replay", "dca1000"])]
+    mode: String,
+    /// chirp profile: grt_indoor (4.37 cm bins to 11.2 m) | rover_outdoor (8.74 cm to 22.4 m)
+    #[param(default = "grt_indoor", one_of = FmcwConfig::PROFILES)]
+    profile: String,
+    /// replay and dca1000: q_first (mmWave SDK CLI profiles, red-rover, xwr) | i_first (mmWave
+    /// Studio)
+    #[param(default = "q_first", one_of = LaneOrder::NAMES)]
+    lane_order: String,
+    /// sim, and replay of .bin files: frames per second
+    #[param(min = 0.0, default = 10.0)]
+    rate_hz: f64,
+    /// sim: building seed
+    #[param(min = 0.0, default = 0)]
+    building: u64,
+    /// sim: scene time per frame id
+    #[param(above = 0.0, default = 10.0)]
+    scene_fps: f64,
+    /// sim: thermal noise per I/Q in ADC counts
+    #[param(min = 0.0, default = SimParams::default().noise)]
+    noise: f64,
+    /// replay: red-rover radar directory or DCA1000 .bin
+    #[param(path)]
+    path: Option<PathBuf>,
+    /// replay: 1 = recorded speed, 0 = as fast as possible
+    #[param(min = 0.0, default = 1.0)]
+    speed: f64,
+    /// replay: start over at the end
+    #[param(default = false)]
+    r#loop: bool,
+    /// dca1000: host address
+    #[param(default = "192.168.33.30")]
+    bind: String,
+    #[param(min = 1.0, max = 65535.0, default = dca1000::DEFAULT_DATA_PORT)]
+    data_port: u16,
+    /// dca1000: card address
+    #[param(default = "192.168.33.180")]
+    fpga: String,
+    /// dca1000: the card's config port
+    #[param(min = 1.0, max = 65535.0, default = dca1000::DEFAULT_CONFIG_PORT)]
+    config_port: u16,
+    /// dca1000: local port for config replies (0 = any)
+    #[param(min = 0.0, max = 65535.0, default = dca1000::DEFAULT_CONFIG_PORT)]
+    host_config_port: u16,
+    /// dca1000: send the start-up command sequence
+    #[param(default = true)]
+    configure: bool,
+    /// dca1000: delay between packets
+    #[param(min = 0.0, default = 25)]
+    packet_delay_us: u16,
+    /// dca1000: socket receive buffer in bytes (the kernel caps it at net.core.rmem_max)
+    #[param(min = 0.0, default = 16 << 20)]
+    recv_buffer: usize,
+    /// dca1000: read the socket on a thread of its own, so publishing never costs packets
+    #[param(default = true)]
+    receive_thread: bool,
+    /// dca1000: the radar's CLI UART (e.g. /dev/ttyACM0); empty = configured elsewhere
+    #[param(default)]
+    radar_cli: String,
+    /// dca1000: mmWave CLI profile sent line by line over radar_cli
+    #[param(path)]
+    radar_cfg: Option<PathBuf>,
+}
 
 fn main() -> ExitCode {
     let shape: Vec<Dim> = FmcwConfig::grt_indoor()
@@ -34,132 +102,20 @@ fn main() -> ExitCode {
         "gradeflow-radar",
         "IWR1843 raw frames: simulated, replayed or captured live (DCA1000)",
     )
-    .param(
-        ParamContract::string("mode")
-            .default("sim")
-            .help("sim | replay | dca1000"),
-    )
-    .param(ParamContract::string("profile").default("grt_indoor").help(
-        "chirp profile: grt_indoor (4.37 cm bins to 11.2 m) | rover_outdoor (8.74 cm to 22.4 m)",
-    ))
-    .param(ParamContract::string("lane_order").default("q_first").help(
-        "replay and dca1000: q_first (mmWave SDK CLI profiles, red-rover, xwr) | \
-                 i_first (mmWave Studio)",
-    ))
-    .param(
-        ParamContract::float("rate_hz")
-            .min(0.0)
-            .default(10.0)
-            .help("sim, and replay of .bin files: frames per second"),
-    )
-    .param(
-        ParamContract::int("building")
-            .min(0.0)
-            .default(0)
-            .help("sim: building seed"),
-    )
-    .param(
-        ParamContract::float("scene_fps")
-            .above(0.0)
-            .default(10.0)
-            .help("sim: scene time per frame id"),
-    )
-    .param(
-        ParamContract::float("noise")
-            .min(0.0)
-            .default(SimParams::default().noise)
-            .help("sim: thermal noise per I/Q in ADC counts"),
-    )
-    .param(
-        ParamContract::path("path")
-            .default("")
-            .help("replay: red-rover radar directory or DCA1000 .bin"),
-    )
-    .param(
-        ParamContract::float("speed")
-            .min(0.0)
-            .default(1.0)
-            .help("replay: 1 = recorded speed, 0 = as fast as possible"),
-    )
-    .param(
-        ParamContract::bool("loop")
-            .default(false)
-            .help("replay: start over at the end"),
-    )
-    .param(
-        ParamContract::string("bind")
-            .default("192.168.33.30")
-            .help("dca1000: host address"),
-    )
-    .param(
-        ParamContract::int("data_port")
-            .range(1.0, 65535.0)
-            .default(dca1000::DEFAULT_DATA_PORT as i64),
-    )
-    .param(
-        ParamContract::string("fpga")
-            .default("192.168.33.180")
-            .help("dca1000: card address"),
-    )
-    .param(
-        ParamContract::int("config_port")
-            .range(1.0, 65535.0)
-            .default(dca1000::DEFAULT_CONFIG_PORT as i64)
-            .help("dca1000: the card's config port"),
-    )
-    .param(
-        ParamContract::int("host_config_port")
-            .range(0.0, 65535.0)
-            .default(dca1000::DEFAULT_CONFIG_PORT as i64)
-            .help("dca1000: local port for config replies (0 = any)"),
-    )
-    .param(
-        ParamContract::bool("configure")
-            .default(true)
-            .help("dca1000: send the start-up command sequence"),
-    )
-    .param(
-        ParamContract::int("packet_delay_us")
-            .min(0.0)
-            .default(25)
-            .help("dca1000: delay between packets"),
-    )
-    .param(
-        ParamContract::int("recv_buffer")
-            .min(0.0)
-            .default(16 << 20)
-            .help(
-                "dca1000: socket receive buffer in bytes (the kernel caps it at net.core.rmem_max)",
-            ),
-    )
-    .param(
-        ParamContract::bool("receive_thread").default(true).help(
-            "dca1000: read the socket on a thread of its own, so publishing never costs packets",
-        ),
-    )
-    .param(
-        ParamContract::string("radar_cli").default("").help(
-            "dca1000: the radar's CLI UART (e.g. /dev/ttyACM0); empty = configured elsewhere",
-        ),
-    )
-    .param(
-        ParamContract::path("radar_cfg")
-            .default("")
-            .help("dca1000: mmWave CLI profile sent line by line over radar_cli"),
-    )
+    .params::<RadarParams>()
     .output(PortContract::new("raw").dtype(DType::C32).shape(shape));
     run_node(contract, |ctx| {
-        let mode: String = ctx.param("mode")?;
-        let profile: String = ctx.param("profile")?;
-        let cfg = FmcwConfig::profile(&profile).ok_or_else(|| Error::Param {
+        let p: RadarParams = ctx.params()?;
+        let profile = &p.profile;
+        let cfg = FmcwConfig::profile(profile).ok_or_else(|| Error::Param {
             name: "profile".into(),
             message: format!(
                 "unknown chirp profile {profile:?} ({})",
                 FmcwConfig::PROFILES.join(", ")
             ),
         })?;
-        let lanes: String = ctx.param("lane_order")?;
-        let lanes = LaneOrder::from_name(&lanes).ok_or_else(|| Error::Param {
+        let lanes = &p.lane_order;
+        let lanes = LaneOrder::from_name(lanes).ok_or_else(|| Error::Param {
             name: "lane_order".into(),
             message: format!(
                 "unknown lane order {lanes:?} ({})",
@@ -167,14 +123,14 @@ fn main() -> ExitCode {
             ),
         })?;
         let profile = Profile {
-            name: profile,
+            name: profile.clone(),
             cfg,
             lanes,
         };
-        match mode.as_str() {
-            "sim" => run_sim(ctx, &profile.cfg),
-            "replay" => run_replay(ctx, &profile),
-            "dca1000" => run_capture(ctx, &profile),
+        match p.mode.as_str() {
+            "sim" => run_sim(ctx, &p, &profile.cfg),
+            "replay" => run_replay(ctx, &p, &profile),
+            "dca1000" => run_capture(ctx, &p, &profile),
             other => Err(Error::Param {
                 name: "mode".into(),
                 message: format!("unknown mode {other:?} (sim, replay, dca1000)"),
@@ -207,18 +163,17 @@ fn shape(cfg: &FmcwConfig) -> Vec<u64> {
     cfg.frame_shape().iter().map(|&d| d as u64).collect()
 }
 
-fn run_sim(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
-    let seed: u64 = ctx.param("building")?;
-    let scene_fps: f64 = ctx.param("scene_fps")?;
+fn run_sim(ctx: &mut NodeContext, p: &RadarParams, cfg: &FmcwConfig) -> Result<()> {
+    let (seed, scene_fps) = (p.building, p.scene_fps);
     let params = SimParams {
-        noise: ctx.param("noise")?,
+        noise: p.noise,
         ..SimParams::default()
     };
     let building = Building::generate(seed);
     let synth = Synthesizer::new(cfg.clone());
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
-    let mut pacer = ctx.pacer(ctx.param("rate_hz")?);
+    let mut pacer = ctx.pacer(p.rate_hz);
     let mut clipped = 0;
     while let Some(meta) = ctx.next_frame(&mut pacer) {
         let scene = building.snapshot(meta.frame_id, scene_fps, cfg.max_range() as f32 + 1.0);
@@ -239,24 +194,22 @@ fn run_sim(ctx: &mut NodeContext, cfg: &FmcwConfig) -> Result<()> {
     Ok(())
 }
 
-fn run_replay(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
+fn run_replay(ctx: &mut NodeContext, p: &RadarParams, profile: &Profile) -> Result<()> {
     let cfg = &profile.cfg;
-    let path: String = ctx.param("path")?;
-    if path.is_empty() {
+    let Some(path) = &p.path else {
         return Err(Error::Param {
             name: "path".into(),
             message: "replay needs a recording".into(),
         });
-    }
-    let path = ctx.graph().dir().join(path);
+    };
     let [l, t, r, n] = cfg.frame_shape();
     let raw_shape = vec![l, t, r, 2 * n];
     // Neither a `.bin` nor red-rover's metadata records the chirp parameters, so the frame
     // size (and red-rover's declared shape) is all a recording can be checked against.
     let mut rec = if path.is_dir() {
-        Recording::open_rover(&path)
+        Recording::open_rover(path)
     } else {
-        Recording::open_raw(&path, raw_shape.clone())
+        Recording::open_raw(path, raw_shape.clone())
     }
     .map_err(|e| Error::Param {
         name: "path".into(),
@@ -272,12 +225,12 @@ fn run_replay(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
             ),
         });
     }
-    let period = 1.0 / ctx.param::<f64>("rate_hz")?.max(1e-3);
+    let period = 1.0 / p.rate_hz.max(1e-3);
     let times = rec
         .timestamps
         .clone()
         .unwrap_or_else(|| (0..rec.frames).map(|i| i as f64 * period).collect());
-    let mut clock = ctx.replay_clock(times, period, ctx.param("speed")?, ctx.param("loop")?);
+    let mut clock = ctx.replay_clock(times, period, p.speed, p.r#loop);
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
     let mut words = vec![0i16; l * t * r * 2 * n];
@@ -300,37 +253,36 @@ fn run_replay(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
     Ok(())
 }
 
-fn run_capture(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
+fn run_capture(ctx: &mut NodeContext, p: &RadarParams, profile: &Profile) -> Result<()> {
     let cfg = &profile.cfg;
-    let addr = |key: &str, port: &str| -> Result<SocketAddr> {
-        let ip: String = ctx.param(key)?;
+    let addr = |key: &str, ip: &str, port: u16| -> Result<SocketAddr> {
         let ip: IpAddr = ip.parse().map_err(|e| Error::Param {
             name: key.into(),
             message: format!("{ip:?}: {e}"),
         })?;
-        Ok(SocketAddr::new(ip, ctx.param::<u16>(port)?))
+        Ok(SocketAddr::new(ip, port))
     };
-    let data = addr("bind", "data_port")?;
-    let asked: usize = ctx.param("recv_buffer")?;
+    let data = addr("bind", &p.bind, p.data_port)?;
+    let asked = p.recv_buffer;
     let socket = dca1000::bind_data_socket(data, asked)
         .map_err(|e| Error::Usage(format!("cannot listen on {data}: {e}")))?;
     // Linux reports twice what it grants (the rest is its bookkeeping), capped by rmem_max.
     let granted = socket2::SockRef::from(&socket)
         .recv_buffer_size()
         .map_err(|e| Error::Usage(format!("capture socket on {data}: {e}")))?;
-    let threaded: bool = ctx.param("receive_thread")?;
+    let threaded = p.receive_thread;
     let mut datagrams = if threaded {
         Datagrams::threaded(socket, dca1000::receiver::CHANNEL_DATAGRAMS)
     } else {
         Datagrams::inline(socket)
     }
     .map_err(|e| Error::Usage(format!("capture socket on {data}: {e}")))?;
-    let control = if ctx.param::<bool>("configure")? {
-        let card = addr("fpga", "config_port")?;
-        let bind = SocketAddr::new(data.ip(), ctx.param::<u16>("host_config_port")?);
+    let control = if p.configure {
+        let card = addr("fpga", &p.fpga, p.config_port)?;
+        let bind = SocketAddr::new(data.ip(), p.host_config_port);
         let c = Control::connect(bind, card, Duration::from_secs(1))
             .map_err(|e| Error::Usage(e.to_string()))?;
-        c.start(ctx.param("packet_delay_us")?)
+        c.start(p.packet_delay_us)
             .map_err(|e| Error::Usage(e.to_string()))?;
         tracing::info!("DCA1000 at {card} configured and recording");
         Some(c)
@@ -338,10 +290,13 @@ fn run_capture(ctx: &mut NodeContext, profile: &Profile) -> Result<()> {
         None
     };
     // The radar is configured and started after the card records, so no chirp is missed.
-    let (port, radar_cfg): (String, String) = (ctx.param("radar_cli")?, ctx.param("radar_cfg")?);
+    let port = &p.radar_cli;
     if !port.is_empty() {
-        let radar_cfg = ctx.graph().dir().join(radar_cfg);
-        let n = gradeflow_radar::cli::configure(&port, &radar_cfg, Duration::from_secs(2))
+        let radar_cfg = p.radar_cfg.as_ref().ok_or_else(|| Error::Param {
+            name: "radar_cfg".into(),
+            message: format!("radar_cli is {port:?}: name the profile to send over it"),
+        })?;
+        let n = gradeflow_radar::cli::configure(port, radar_cfg, Duration::from_secs(2))
             .map_err(|e| Error::Usage(e.to_string()))?;
         tracing::info!(
             "radar at {port}: {n} profile commands from {} accepted",

@@ -4,12 +4,21 @@
 
 use gradeflow_core::prelude::*;
 use gradeflow_onnx::ModelFile;
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct RadarDepthParams {
+    /// ONNX model: `spectrum` [1, D, E, A, R, 2] → `depth` [1, 1, H, W] in metres
+    #[param(path, default = "models/grade-sim/radar_depth.onnx")]
+    model: PathBuf,
+}
 
 /// The `model` param's file checked against the contract and the graph's ports, with the
 /// `[H, W]` of the depth it makes: what `gradeflow check` asks and the start runs.
 fn read_model(entry: &NodeEntry) -> Result<(ModelFile, Vec<u64>), Refusal> {
-    let file = ModelFile::read(&entry.path_param("model")?).map_err(|e| e.refusal("model"))?;
+    let p: RadarDepthParams = entry.params()?;
+    let file = ModelFile::read(&p.model).map_err(|e| e.refusal("model"))?;
     let input = file
         .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])
         .map_err(|e| e.refusal("model"))?;
@@ -27,11 +36,7 @@ fn main() -> ExitCode {
         "gradeflow-radar-depth",
         "4D radar spectrum → coarse metric depth (GRADE Stage 1, ONNX)",
     )
-    .param(
-        ParamContract::path("model")
-            .default("models/grade-sim/radar_depth.onnx")
-            .help("ONNX model: `spectrum` [1, D, E, A, R, 2] → `depth` [1, 1, H, W] in metres"),
-    )
+    .params::<RadarDepthParams>()
     .input(PortContract::new("spectrum").dtype(DType::F32))
     .output(
         PortContract::new("depth")

@@ -15,11 +15,12 @@ pub fn rgb_to_chw(rgb: &[u8], dst: &mut [f32]) {
 
 use gradeflow_core::prelude::*;
 use gradeflow_onnx::ModelFile;
+use std::path::Path;
 
-/// The node's `model` param read, with the `[H, W]` of its `rgb` `[1, 3, H, W]` input,
-/// checked against the camera image the graph connects.
-pub fn read_rgb_model(entry: &NodeEntry) -> Result<(ModelFile, [usize; 2]), Refusal> {
-    let file = ModelFile::read(&entry.path_param("model")?).map_err(|e| e.refusal("model"))?;
+/// The node's `model` param's file read, with the `[H, W]` of its `rgb` `[1, 3, H, W]`
+/// input, checked against the camera image the graph connects.
+pub fn read_rgb_model(entry: &NodeEntry, model: &Path) -> Result<(ModelFile, [usize; 2]), Refusal> {
+    let file = ModelFile::read(model).map_err(|e| e.refusal("model"))?;
     let input = file
         .expect_input("rgb", &[Some(1), Some(3), None, None])
         .map_err(|e| e.refusal("model"))?;

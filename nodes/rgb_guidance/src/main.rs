@@ -7,13 +7,22 @@
 use gradeflow_core::prelude::*;
 use gradeflow_onnx::ModelFile;
 use gradeflow_rgb_guidance::{read_rgb_model, rgb_to_chw};
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct RgbGuidanceParams {
+    /// ONNX model: `rgb` [1, 3, H, W] in [0, 1] → `guidance_*` tensors
+    #[param(path, default = "models/grade-sim/rgb_guidance.onnx")]
+    model: PathBuf,
+}
 
 /// The model checked against the contract, with its image size and the values `K` of the
 /// packed `features`, whose parts it declares so that `gradeflow check` and the diffusion
 /// node can compare them with the U-Net's guidance inputs.
 fn read_guidance_model(entry: &NodeEntry) -> Result<(ModelFile, [usize; 2], usize), Refusal> {
-    let (model, size) = read_rgb_model(entry)?;
+    let p: RgbGuidanceParams = entry.params()?;
+    let (model, size) = read_rgb_model(entry, &p.model)?;
     if let Some(bad) = model
         .outputs()
         .iter()
@@ -34,11 +43,7 @@ fn main() -> ExitCode {
         "gradeflow-rgb-guidance",
         "RGB → ControlNet-style guidance residuals for the diffusion U-Net (ONNX)",
     )
-    .param(
-        ParamContract::path("model")
-            .default("models/grade-sim/rgb_guidance.onnx")
-            .help("ONNX model: `rgb` [1, 3, H, W] in [0, 1] → `guidance_*` tensors"),
-    )
+    .params::<RgbGuidanceParams>()
     .input(PortContract::new("rgb").dtype(DType::U8).shape(vec![
         Dim::Symbol("H".into()),
         Dim::Symbol("W".into()),

@@ -28,33 +28,34 @@ struct Report {
     inputs: BTreeMap<String, InputReport>,
 }
 
+#[derive(Params)]
+struct SinkParams {
+    /// simulated processing time per frame (a slow consumer)
+    // At most an hour, so the delay always fits a Duration.
+    #[param(default = 0.0, min = 0.0, max = 3_600_000.0)]
+    delay_ms: f64,
+    /// check gradeflow-synth payload patterns
+    #[param(default = false)]
+    verify: bool,
+    /// write a JSON report of received frames to this file at exit
+    #[param(default)]
+    report: String,
+}
+
 fn main() -> ExitCode {
     let contract = Contract::new(
         "gradeflow-sink",
         "counts frames and measures end-to-end latency",
     )
     .any_inputs()
-    .param(
-        ParamContract::float("delay_ms")
-            .default(0.0)
-            // At most an hour, so the delay always fits a Duration.
-            .range(0.0, 3_600_000.0)
-            .help("simulated processing time per frame (a slow consumer)"),
-    )
-    .param(
-        ParamContract::bool("verify")
-            .default(false)
-            .help("check gradeflow-synth payload patterns"),
-    )
-    .param(
-        ParamContract::string("report")
-            .default("")
-            .help("write a JSON report of received frames to this file at exit"),
-    );
+    .params::<SinkParams>();
     run_node(contract, |ctx| {
-        let delay = Duration::from_secs_f64(ctx.param::<f64>("delay_ms")? / 1e3);
-        let verify: bool = ctx.param("verify")?;
-        let report_path: String = ctx.param("report")?;
+        let SinkParams {
+            delay_ms,
+            verify,
+            report: report_path,
+        } = ctx.params()?;
+        let delay = Duration::from_secs_f64(delay_ms / 1e3);
         let mut report = Report {
             node: ctx.id().into(),
             epoch: ctx.epoch(),

@@ -5,56 +5,51 @@
 //! With `from_file`, every frame instead carries the file's bytes (a fixed test tensor).
 
 use gradeflow_core::prelude::*;
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct SynthParams {
+    /// frames per second; 0 = as fast as consumers take them
+    #[param(default = 30.0, min = 0.0)]
+    rate_hz: f64,
+    /// element type
+    // Read by the SDK, which gives the output this dtype.
+    #[param(default = "f32")]
+    #[allow(dead_code)]
+    dtype: String,
+    /// tensor shape, e.g. [128, 256]
+    #[param(min = 1.0)]
+    shape: Vec<u64>,
+    /// end the stream after this many frames (0: run until stopped)
+    #[param(default = 0, min = 0.0)]
+    frames: u64,
+    /// raw little-endian tensor to publish every frame
+    #[param(path)]
+    from_file: Option<PathBuf>,
+}
 
 fn main() -> ExitCode {
     let contract = Contract::new(
         "gradeflow-synth",
         "synthetic tensors of a given dtype and shape",
     )
-    .param(
-        ParamContract::float("rate_hz")
-            .default(30.0)
-            .min(0.0)
-            .help("frames per second; 0 = as fast as consumers take them"),
-    )
-    .param(
-        ParamContract::string("dtype")
-            .default("f32")
-            .help("element type"),
-    )
-    .param(
-        ParamContract::array("shape")
-            .required()
-            .min(1.0)
-            .help("tensor shape, e.g. [128, 256]"),
-    )
-    .param(
-        ParamContract::int("frames")
-            .default(0)
-            .min(0.0)
-            .help("end the stream after this many frames (0: run until stopped)"),
-    )
-    .param(
-        ParamContract::path("from_file")
-            .default("")
-            .help("raw little-endian tensor to publish every frame"),
-    )
+    .params::<SynthParams>()
     .output(
         PortContract::new("tensor")
             .dtype_from_param("dtype")
             .shape_from_param("shape"),
     );
     run_node(contract, |ctx| {
-        let rate: f64 = ctx.param("rate_hz")?;
-        let shape: Vec<u64> = ctx.param("shape")?;
-        let frames: u64 = ctx.param("frames")?;
-        let from_file: String = ctx.param("from_file")?;
+        let SynthParams {
+            rate_hz: rate,
+            shape,
+            frames,
+            from_file,
+            ..
+        } = ctx.params()?;
         let out = ctx.output("tensor")?;
-        let fixed = if from_file.is_empty() {
-            None
-        } else {
-            let path = ctx.graph().dir().join(&from_file);
+        let fixed = if let Some(path) = from_file {
             let bytes = std::fs::read(&path).map_err(|e| Error::Param {
                 name: "from_file".into(),
                 message: format!("cannot read {}: {e}", path.display()),
@@ -71,6 +66,8 @@ fn main() -> ExitCode {
                 });
             }
             Some(bytes)
+        } else {
+            None
         };
         let mut pacer = ctx.pacer(rate);
         while let Some(meta) = ctx.next_frame(&mut pacer) {

@@ -14,35 +14,34 @@ use gradeflow_bridge::keys;
 use gradeflow_bridge::session::ZenohOptions;
 use gradeflow_core::prelude::*;
 use gradeflow_core::wire;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::mpsc;
 use std::time::Duration;
 use zenoh::Wait;
+
+#[derive(Params)]
+struct ImportParams {
+    /// ports (node/output) of other hosts to republish here
+    imports: Vec<String>,
+    /// Zenoh endpoints of the producing hosts
+    #[param(default)]
+    connect: Vec<String>,
+    /// Zenoh json5 config file, relative to the graph
+    #[param(path, need_not_exist)]
+    zenoh_config: Option<PathBuf>,
+    /// messages held between Zenoh and shared memory; when full, Zenoh back-pressure reaches
+    /// the sender
+    #[param(min = 1.0, default = 8)]
+    queue: usize,
+}
 
 fn main() -> ExitCode {
     let contract = Contract::new(
         "gradeflow-bridge-import",
         "publishes outputs of other hosts, received over Zenoh, into this host's graph",
     )
-    .param(
-        ParamContract::array("imports")
-            .help("ports (node/output) of other hosts to republish here"),
-    )
-    .param(
-        ParamContract::array("connect")
-            .default(serde_json::json!([]))
-            .help("Zenoh endpoints of the producing hosts"),
-    )
-    .param(
-        ParamContract::string("zenoh_config")
-            .default("")
-            .help("Zenoh json5 config file, relative to the graph"),
-    )
-    .param(
-        ParamContract::int("queue").min(1.0)
-            .default(8)
-            .help("messages held between Zenoh and shared memory; when full, Zenoh back-pressure reaches the sender"),
-    );
+    .params::<ImportParams>();
     run_node(contract, import)
 }
 
@@ -55,9 +54,17 @@ struct Port {
 }
 
 fn import(ctx: &mut NodeContext) -> Result<()> {
-    let imports: Vec<String> = ctx.param("imports")?;
-    let queue: usize = ctx.param("queue")?;
-    let options = ZenohOptions::from_params(ctx, vec![])?;
+    let ImportParams {
+        imports,
+        connect,
+        zenoh_config,
+        queue,
+    } = ctx.params()?;
+    let options = ZenohOptions {
+        config: zenoh_config,
+        listen: vec![],
+        connect,
+    };
     let graph = ctx.graph().name().to_string();
     let host = ctx.graph().host().unwrap_or("local").to_string();
     let mut ports = imports

@@ -11,8 +11,28 @@ use gradeflow_mcap::view::{self, ViewsEntry};
 use gradeflow_mcap::writer::RecordingWriter;
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
+
+#[derive(Params)]
+struct RecordParams {
+    /// the MCAP file to write (relative to the graph file)
+    #[param(path, need_not_exist)]
+    path: PathBuf,
+    /// Foxglove views per port, e.g. { "camera/depth" = "raw_image" }
+    #[param(default)]
+    views: BTreeMap<String, ViewsEntry>,
+    /// views chosen by dtype and shape for ports without a `views` entry
+    #[param(default = true)]
+    auto_views: bool,
+    /// warn when a frame reaches the recorder this long after it was published
+    #[param(min = 0.0, default = 1000.0)]
+    lag_warn_ms: f64,
+    /// write a JSON report (counts, MB/s, losses) here at exit
+    #[param(path, need_not_exist)]
+    report: Option<PathBuf>,
+}
 
 #[derive(Default, Serialize)]
 struct TopicReport {
@@ -46,32 +66,7 @@ fn main() -> ExitCode {
         "records its inputs, bit-exact, to an MCAP file with Foxglove views",
     )
     .any_inputs()
-    .param(
-        ParamContract::string("path")
-            .required()
-            .help("the MCAP file to write (relative to the graph file)"),
-    )
-    .param(
-        ParamContract::table("views")
-            .default(serde_json::json!({}))
-            .help("Foxglove views per port, e.g. { \"camera/depth\" = \"raw_image\" }"),
-    )
-    .param(
-        ParamContract::bool("auto_views")
-            .default(true)
-            .help("views chosen by dtype and shape for ports without a `views` entry"),
-    )
-    .param(
-        ParamContract::float("lag_warn_ms")
-            .min(0.0)
-            .default(1000.0)
-            .help("warn when a frame reaches the recorder this long after it was published"),
-    )
-    .param(
-        ParamContract::string("report")
-            .default("")
-            .help("write a JSON report (counts, MB/s, losses) here at exit"),
-    );
+    .params::<RecordParams>();
     run_node(contract, record)
 }
 
@@ -80,10 +75,14 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         name: name.into(),
         message,
     };
-    let path = ctx.graph().dir().join(ctx.param::<String>("path")?);
-    let views: BTreeMap<String, ViewsEntry> = ctx.param("views")?;
-    let lag_warn = ctx.param::<f64>("lag_warn_ms")? * 1e6;
-    let report_path: String = ctx.param("report")?;
+    let RecordParams {
+        path,
+        views,
+        auto_views,
+        lag_warn_ms,
+        report: report_path,
+    } = ctx.params()?;
+    let lag_warn = lag_warn_ms * 1e6;
 
     // input name → (port, declared spec)
     let mut inputs: BTreeMap<String, (String, OutputSpec)> = BTreeMap::new();
@@ -101,8 +100,7 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         inputs.insert(name.clone(), (port, spec));
     }
     let ports: Vec<(String, OutputSpec)> = inputs.values().cloned().collect();
-    let plan =
-        view::plan(&ports, &views, ctx.param("auto_views")?).map_err(|e| usage("views", e))?;
+    let plan = view::plan(&ports, &views, auto_views).map_err(|e| usage("views", e))?;
 
     let io = |e: gradeflow_mcap::writer::WriteError| Error::Usage(e.to_string());
     let mut file = RecordingWriter::create(&path).map_err(io)?;
@@ -259,10 +257,9 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         report.lost,
         report.max_lag_ms
     );
-    if !report_path.is_empty() {
+    if let Some(file) = report_path {
         let json =
             serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?;
-        let file = ctx.graph().dir().join(&report_path);
         std::fs::write(&file, json)
             .map_err(|e| Error::Usage(format!("cannot write {}: {e}", file.display())))?;
     }

@@ -13,43 +13,35 @@ use std::process::ExitCode;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+#[derive(Params)]
+struct ReplayParams {
+    /// the MCAP recording (relative to the graph file)
+    #[param(path)]
+    path: PathBuf,
+    /// the recorded node to stand in for (default: this node's id)
+    #[param(default)]
+    node: String,
+    /// 1 = recorded speed, 2 = twice as fast, 0 = as fast as consumers take frames
+    #[param(min = 0.0, default = 1.0)]
+    speed: f64,
+    /// start over at the end (frame ids keep counting)
+    #[param(default = false)]
+    r#loop: bool,
+    /// a file or FIFO: each line read releases the next frame
+    #[param(path, need_not_exist)]
+    step: Option<PathBuf>,
+    /// shift acquisition times to the replay's clock (false: keep the recorded ones)
+    #[param(default = true)]
+    retime: bool,
+}
+
 fn main() -> ExitCode {
     let contract = Contract::new(
         "gradeflow-replay",
         "replays recorded tensors from an MCAP file in place of the node that made them",
     )
     .any_outputs()
-    .param(
-        ParamContract::path("path")
-            .required()
-            .help("the MCAP recording (relative to the graph file)"),
-    )
-    .param(
-        ParamContract::string("node")
-            .default("")
-            .help("the recorded node to stand in for (default: this node's id)"),
-    )
-    .param(
-        ParamContract::float("speed")
-            .min(0.0)
-            .default(1.0)
-            .help("1 = recorded speed, 2 = twice as fast, 0 = as fast as consumers take frames"),
-    )
-    .param(
-        ParamContract::bool("loop")
-            .default(false)
-            .help("start over at the end (frame ids keep counting)"),
-    )
-    .param(
-        ParamContract::string("step")
-            .default("")
-            .help("a file or FIFO: each line read releases the next frame"),
-    )
-    .param(
-        ParamContract::bool("retime")
-            .default(true)
-            .help("shift acquisition times to the replay's clock (false: keep the recorded ones)"),
-    );
+    .params::<ReplayParams>();
     run_node(contract, replay)
 }
 
@@ -79,18 +71,20 @@ fn step_lines(path: PathBuf) -> mpsc::Receiver<()> {
 }
 
 fn replay(ctx: &mut NodeContext) -> Result<()> {
-    let path = ctx.graph().dir().join(ctx.param::<String>("path")?);
-    let node: String = ctx.param("node")?;
+    let ReplayParams {
+        path,
+        node,
+        speed,
+        r#loop: looping,
+        step,
+        retime,
+    } = ctx.params()?;
     let node = if node.is_empty() {
         ctx.id().to_string()
     } else {
         node
     };
-    let speed: f64 = ctx.param("speed")?;
-    let looping: bool = ctx.param("loop")?;
-    let retime: bool = ctx.param("retime")?;
-    let step: String = ctx.param("step")?;
-    let steps = (!step.is_empty()).then(|| step_lines(ctx.graph().dir().join(step)));
+    let steps = step.map(step_lines);
 
     // recorded port → output
     let mut outputs: HashMap<String, Output> = HashMap::new();

@@ -5,11 +5,20 @@
 use gradeflow_core::prelude::*;
 use gradeflow_onnx::ModelFile;
 use gradeflow_rgb_guidance::{read_rgb_model, rgb_to_chw};
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+#[derive(Params)]
+struct RgbDepthParams {
+    /// ONNX model: `rgb` [1, 3, H, W] in [0, 1] → `depth` [1, 1, H, W] in metres
+    #[param(path, default = "models/grade-sim/rgb_depth.onnx")]
+    model: PathBuf,
+}
 
 /// The model checked against the contract and the graph's ports, with its image size.
 fn read_depth_model(entry: &NodeEntry) -> Result<(ModelFile, [usize; 2]), Refusal> {
-    let (model, [h, w]) = read_rgb_model(entry)?;
+    let p: RgbDepthParams = entry.params()?;
+    let (model, [h, w]) = read_rgb_model(entry, &p.model)?;
     model
         .expect_output("depth", &[Some(1), Some(1), Some(h), Some(w)])
         .map_err(|e| e.refusal("model"))?;
@@ -22,11 +31,7 @@ fn main() -> ExitCode {
         "gradeflow-rgb-depth",
         "RGB-only monocular metric depth baseline (ONNX)",
     )
-    .param(
-        ParamContract::path("model")
-            .default("models/grade-sim/rgb_depth.onnx")
-            .help("ONNX model: `rgb` [1, 3, H, W] in [0, 1] → `depth` [1, 1, H, W] in metres"),
-    )
+    .params::<RgbDepthParams>()
     .input(PortContract::new("rgb").dtype(DType::U8).shape(vec![
         Dim::Symbol("H".into()),
         Dim::Symbol("W".into()),
