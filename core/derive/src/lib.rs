@@ -38,6 +38,8 @@ fn expand(input: &DeriveInput) -> syn::Result<proc_macro2::TokenStream> {
     let (generics, ty_generics, where_clause) = input.generics.split_for_impl();
     Ok(quote! {
         impl #generics ::gradeflow_core::params::Params for #ident #ty_generics #where_clause {
+            // A bound is written as the field's number (`0`, `1.5`) and stored as an f64.
+            #[allow(clippy::unnecessary_cast)]
             fn contracts() -> ::std::vec::Vec<::gradeflow_core::contract::ParamContract> {
                 ::std::vec![#(#contracts),*]
             }

@@ -274,10 +274,8 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
     } else {
         ctx.inputs_unaligned()?.polled(MONITOR_POLL)
     };
-    if link {
-        if !wait_for_importers(ctx, &session, &graph, &importers) {
-            return Ok(());
-        }
+    if link && !wait_for_importers(ctx, &session, &graph, &importers) {
+        return Ok(());
     }
     tracing::info!(
         "Zenoh bridge: {} keys ({})",
