@@ -50,9 +50,7 @@ impl<'g> NodeEntry<'g> {
             message,
         };
         if let Some(v) = self.spec.params.get(name) {
-            return v
-                .get_ref()
-                .clone()
+            return toml::Value::clone(v)
                 .try_into()
                 .map_err(|e: toml::de::Error| err(e.message().to_string()));
         }
@@ -73,9 +71,9 @@ impl<'g> NodeEntry<'g> {
 
     /// The declared output that input `name` is connected to (`None` when unconnected).
     pub fn upstream(&self, name: &str) -> Option<&'g OutputSpec> {
-        let input = self.spec.inputs.get(name)?.get_ref();
+        let input = self.spec.inputs.get(name)?;
         let from = input.0.from.as_ref()?;
-        let (node, output) = split_port(from.get_ref())?;
+        let (node, output) = split_port(from)?;
         self.graph.output(node, output)
     }
 
@@ -95,7 +93,7 @@ impl<'g> NodeEntry<'g> {
             .outputs
             .get(name)
             .ok_or_else(|| Refusal::output(name, "not declared in the graph"))?;
-        expect_shape(spec.get_ref(), want).map_err(|m| Refusal::output(name, m))
+        expect_shape(spec, want).map_err(|m| Refusal::output(name, m))
     }
 
     /// Declare that input `name` is several tensors packed into one, which the node splits
@@ -116,8 +114,8 @@ impl<'g> NodeEntry<'g> {
         let inputs = self.packing.borrow().inputs.clone();
         for (input, want) in &inputs {
             let Some((node, output)) = self.spec.inputs.get(input).and_then(|i| {
-                let from = i.get_ref().0.from.as_ref()?;
-                split_port(from.get_ref())
+                let from = i.0.from.as_ref()?;
+                split_port(from)
             }) else {
                 continue;
             };
@@ -125,7 +123,7 @@ impl<'g> NodeEntry<'g> {
                 continue;
             };
             let ask = || -> Result<Option<Validation>, String> {
-                let exe = exec::resolve_exec(self.graph, producer.exec.get_ref())?;
+                let exe = exec::resolve_exec(self.graph, &producer.exec)?;
                 // Only a node that validates understands `--validate`; any other would
                 // take the flag for a node argument and start.
                 if !exec::query_contract(&exe)?.validates {

@@ -291,7 +291,7 @@ impl NodeContext {
     ) -> Result<NodeContext> {
         let index = graph
             .nodes()
-            .position(|n| n.id.get_ref() == node_id)
+            .position(|n| *n.id == node_id)
             .ok_or_else(|| {
                 Error::Usage(format!("graph {:?} has no node {node_id:?}", graph.name()))
             })?;
@@ -349,7 +349,7 @@ impl NodeContext {
     }
 
     pub fn id(&self) -> &str {
-        self.spec().id.get_ref()
+        &self.spec().id
     }
 
     pub fn graph(&self) -> &Graph {
@@ -584,9 +584,8 @@ impl NodeContext {
                     self.id()
                 ))
             })?
-            .get_ref()
             .clone();
-        self.open_output(self.id().to_string(), name, spec)
+        self.open_output(self.id().to_string(), name, spec.into_inner())
     }
 
     /// Publish on behalf of a node of another host (`port` = `"node/output"`): the output
@@ -604,9 +603,8 @@ impl NodeContext {
             .outputs
             .get(name)
             .ok_or_else(|| Error::Port(format!("{port} is not declared")))?
-            .get_ref()
             .clone();
-        self.open_output(node.to_string(), name, spec)
+        self.open_output(node.to_string(), name, spec.into_inner())
     }
 
     /// Count frames this node lost without an iceoryx2 queue noticing: `remote` for frames
@@ -687,8 +685,8 @@ impl NodeContext {
         let mut ports = vec![];
         let mut listeners = vec![];
         for (counter, (name, input)) in spec.inputs.iter().enumerate() {
-            let table = &input.get_ref().0;
-            let Some((src, out)) = table.from.as_ref().and_then(|f| split_port(f.get_ref())) else {
+            let table = &input.0;
+            let Some((src, out)) = table.from.as_ref().and_then(|f| split_port(f)) else {
                 continue;
             };
             let config = EdgeConfig::for_output(&self.graph, src, out)?;
@@ -701,7 +699,7 @@ impl NodeContext {
                 .graph
                 .consumers(src, out)
                 .iter()
-                .position(|c| c.node.id.get_ref() == self.id() && c.input == name);
+                .position(|c| *c.node.id == self.id() && c.input == name);
             let ConsumerPort {
                 subscriber,
                 listener,

@@ -89,7 +89,7 @@ fn every_node_survives_a_sigkill_and_every_edge_balances() {
     let watched: Vec<Watched> = graph
         .nodes()
         .map(|n| {
-            let id = n.id.get_ref().clone();
+            let id = (*n.id).clone();
             Watched {
                 counters: counters_path(&s.name, &id),
                 ports: (n.inputs.len(), n.outputs.len()),

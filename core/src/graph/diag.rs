@@ -14,8 +14,8 @@ pub enum Severity {
 pub struct Diagnostic {
     pub severity: Severity,
     pub file: PathBuf,
-    pub line: usize,
-    pub column: usize,
+    /// 1-based line and column; `None` for a value no file spells (set by the edit API).
+    pub position: Option<(usize, usize)>,
     /// Dotted path of the offending key, e.g. `node.fft.inputs.frame`.
     pub key: String,
     pub message: String,
@@ -27,15 +27,11 @@ impl fmt::Display for Diagnostic {
             Severity::Error => "error",
             Severity::Warning => "warning",
         };
-        write!(
-            f,
-            "{}:{}:{}: {level}: `{}`: {}",
-            self.file.display(),
-            self.line,
-            self.column,
-            self.key,
-            self.message
-        )
+        write!(f, "{}", self.file.display())?;
+        if let Some((line, column)) = self.position {
+            write!(f, ":{line}:{column}")?;
+        }
+        write!(f, ": {level}: `{}`: {}", self.key, self.message)
     }
 }
 
@@ -85,29 +81,33 @@ impl<'a> Reporter<'a> {
 
     pub fn error(
         &mut self,
-        span: Range<usize>,
+        span: impl Into<Option<Range<usize>>>,
         key: impl Into<String>,
         message: impl Into<String>,
     ) {
-        self.push(Severity::Error, span, key.into(), message.into());
+        self.push(Severity::Error, span.into(), key.into(), message.into());
     }
 
     pub fn warning(
         &mut self,
-        span: Range<usize>,
+        span: impl Into<Option<Range<usize>>>,
         key: impl Into<String>,
         message: impl Into<String>,
     ) {
-        self.push(Severity::Warning, span, key.into(), message.into());
+        self.push(Severity::Warning, span.into(), key.into(), message.into());
     }
 
-    fn push(&mut self, severity: Severity, span: Range<usize>, key: String, message: String) {
-        let (line, column) = line_col(self.source, span.start);
+    fn push(
+        &mut self,
+        severity: Severity,
+        span: Option<Range<usize>>,
+        key: String,
+        message: String,
+    ) {
         self.out.0.push(Diagnostic {
             severity,
             file: self.file.to_path_buf(),
-            line,
-            column,
+            position: span.map(|s| line_col(self.source, s.start)),
             key,
             message,
         });

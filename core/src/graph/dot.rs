@@ -16,12 +16,8 @@ pub fn to_dot(graph: &Graph) -> String {
     );
     let _ = writeln!(s, "  edge [fontname=\"Helvetica\", fontsize=10];");
     let node_line = |n: &super::NodeSpec| {
-        let id = n.id.get_ref();
-        format!(
-            "{:?} [label={:?}];",
-            id,
-            format!("{id}\n{}", n.exec.get_ref())
-        )
+        let id = &n.id;
+        format!("{:?} [label={:?}];", id, format!("{id}\n{}", n.exec))
     };
     if graph.is_multi_host() {
         for host in graph.spec.hosts.keys() {
@@ -42,8 +38,8 @@ pub fn to_dot(graph: &Graph) -> String {
     }
     for n in graph.nodes() {
         for (iname, input) in &n.inputs {
-            let spec = &input.get_ref().0;
-            let Some((src, port)) = spec.from.as_ref().and_then(|f| split_port(f.get_ref())) else {
+            let spec = &input.0;
+            let Some((src, port)) = spec.from.as_ref().and_then(|f| split_port(f)) else {
                 continue;
             };
             let ty = graph
@@ -66,7 +62,7 @@ pub fn to_dot(graph: &Graph) -> String {
                 s,
                 "  {:?} -> {:?} [label={:?}{style}];",
                 src,
-                n.id.get_ref(),
+                n.id,
                 format!("{port} → {iname}\n{ty}\n{policy} q={}", spec.queue)
             );
         }

@@ -12,19 +12,15 @@
 //! they derive the same iceoryx2 services; the view's services live under
 //! `gradeflow/<graph>@<host>/…`, so two hosts of one graph may even share a machine.
 
-use super::spec::{InputSpec, InputTable, NodeSpec, Overflow, RestartPolicy, RestartSpec};
+use super::located::Located;
+use super::spec::{NodeSpec, RestartPolicy, RestartSpec};
 use super::{Graph, split_port};
 use std::collections::BTreeMap;
-use toml::Spanned;
 
 pub const EXPORT_NODE: &str = "@export";
 pub const IMPORT_NODE: &str = "@import";
 pub const EXPORT_EXEC: &str = "gradeflow-bridge";
 pub const IMPORT_EXEC: &str = "gradeflow-bridge-import";
-
-fn synthetic<T>(v: T) -> Spanned<T> {
-    Spanned::new(0..0, v)
-}
 
 impl Graph {
     /// Whether the graph declares `[hosts]`.
@@ -41,8 +37,8 @@ impl Graph {
     pub fn host_of<'a>(&'a self, node: &'a NodeSpec) -> Option<&'a str> {
         node.host
             .as_ref()
-            .or(self.spec.graph.get_ref().default_host.as_ref())
-            .map(|h| h.get_ref().as_str())
+            .or(self.spec.graph.default_host.as_ref())
+            .map(|h| h.as_str())
     }
 
     /// Namespace of this view's iceoryx2 services and nodes.
@@ -70,10 +66,9 @@ impl Graph {
             None => self
                 .spec
                 .graph
-                .get_ref()
                 .default_host
                 .as_ref()
-                .map(|h| h.get_ref().clone())
+                .map(|h| h.to_string())
                 .ok_or_else(|| {
                     format!(
                         "{}: the graph spans hosts ({}); pass --host or set [graph].default_host",
@@ -109,9 +104,9 @@ impl Graph {
         let mut imports: BTreeMap<String, String> = BTreeMap::new(); // port -> producer host
         for n in self.nodes() {
             for input in n.inputs.values() {
-                let table = &input.get_ref().0;
+                let table = &input.0;
                 let Some(from) = &table.from else { continue };
-                let Some((src, _)) = split_port(from.get_ref()) else {
+                let Some((src, _)) = split_port(from) else {
                     continue;
                 };
                 let Some(producer) = self.node(src) else {
@@ -119,7 +114,7 @@ impl Graph {
                 };
                 let (p_local, c_local) = (local(producer), local(n));
                 if p_local && !c_local {
-                    let (q, hosts) = exports.entry(from.get_ref().clone()).or_default();
+                    let (q, hosts) = exports.entry(from.to_string()).or_default();
                     *q = (*q).max(table.queue);
                     let h = self.host_of(n).unwrap_or_default().to_string();
                     if !hosts.contains(&h) {
@@ -127,153 +122,94 @@ impl Graph {
                     }
                 } else if !p_local && c_local {
                     let h = self.host_of(producer).unwrap_or_default().to_string();
-                    imports.insert(from.get_ref().clone(), h);
+                    imports.insert(from.to_string(), h);
                 }
             }
         }
-        let mut spec = self.spec.clone();
         let imported_nodes: Vec<&str> = imports
             .keys()
             .filter_map(|p| split_port(p).map(|(n, _)| n))
             .collect();
-        spec.node.retain(|n| {
-            let n = n.get_ref();
-            local(n) || imported_nodes.contains(&n.id.get_ref().as_str())
-        });
-        for n in &mut spec.node {
-            let n = n.get_mut();
+        let mut view = self.clone();
+        view.retain_nodes(|n| local(n) || imported_nodes.contains(&n.id.as_str()));
+        for n in &mut view.spec.node {
             if !local(n) {
                 n.remote = true;
                 n.inputs.clear();
             }
         }
-        let host_spec = self.spec.hosts[host].get_ref();
-        let zenoh_config = host_spec
-            .zenoh_config
-            .as_ref()
-            .map(|c| toml::Value::String(c.get_ref().clone()));
-        let link_restart = Some(synthetic(RestartSpec {
-            policy: RestartPolicy::OnFailure,
-            ..RestartSpec::default()
-        }));
+        let host_spec = &self.spec.hosts[host];
         if !exports.is_empty() {
-            let mut params = BTreeMap::new();
-            params.insert("link".to_string(), synthetic(toml::Value::Boolean(true)));
+            let export = view
+                .add_node(link_node(EXPORT_NODE, EXPORT_EXEC, host))
+                .expect("`@` is not allowed in node ids");
+            export
+                .params
+                .insert("link".into(), Located::new(true.into()));
             if let Some(e) = &host_spec.endpoint {
-                params.insert(
-                    "listen".to_string(),
-                    synthetic(toml::Value::Array(vec![toml::Value::String(
-                        e.get_ref().clone(),
-                    )])),
-                );
+                let listen = vec![toml::Value::String(e.to_string())];
+                export
+                    .params
+                    .insert("listen".into(), Located::new(listen.into()));
             }
-            if let Some(c) = &zenoh_config {
-                params.insert("zenoh_config".to_string(), synthetic(c.clone()));
+            let importers: toml::Table = exports
+                .iter()
+                .map(|(port, (_, hosts))| (port.clone(), hosts.clone().into()))
+                .collect();
+            export
+                .params
+                .insert("importers".into(), Located::new(importers.into()));
+            for (port, (queue, _)) in &exports {
+                let input = view
+                    .connect(port, EXPORT_NODE, port)
+                    .expect("an exported port is a declared output");
+                input.queue = *queue;
+                input.required = false;
             }
-            let importers = exports
-                .iter()
-                .map(|(port, (_, hosts))| {
-                    let hosts = hosts.iter().cloned().map(toml::Value::String).collect();
-                    (port.clone(), toml::Value::Array(hosts))
-                })
-                .collect();
-            params.insert(
-                "importers".to_string(),
-                synthetic(toml::Value::Table(importers)),
-            );
-            let inputs = exports
-                .iter()
-                .map(|(port, (queue, _))| {
-                    let table = InputTable {
-                        from: Some(synthetic(port.clone())),
-                        queue: *queue,
-                        overflow: Overflow::Block,
-                        required: false,
-                        dtype: None,
-                        shape: None,
-                        max_age_ms: None,
-                    };
-                    (port.clone(), synthetic(InputSpec(table)))
-                })
-                .collect();
-            spec.node.push(synthetic(link_node(
-                EXPORT_NODE,
-                EXPORT_EXEC,
-                host,
-                params,
-                inputs,
-                link_restart.clone(),
-            )));
         }
         if !imports.is_empty() {
-            let mut params = BTreeMap::new();
-            let ports = imports.keys().cloned().map(toml::Value::String).collect();
-            params.insert("imports".to_string(), synthetic(toml::Value::Array(ports)));
-            let mut endpoints: Vec<toml::Value> = vec![];
+            let mut endpoints: Vec<String> = vec![];
             for h in imports.values() {
-                if let Some(e) = self
-                    .spec
-                    .hosts
-                    .get(h)
-                    .and_then(|s| s.get_ref().endpoint.as_ref())
+                if let Some(e) = self.spec.hosts.get(h).and_then(|s| s.endpoint.as_ref())
+                    && !endpoints.contains(e)
                 {
-                    let v = toml::Value::String(e.get_ref().clone());
-                    if !endpoints.contains(&v) {
-                        endpoints.push(v);
-                    }
+                    endpoints.push(e.to_string());
                 }
             }
-            params.insert(
-                "connect".to_string(),
-                synthetic(toml::Value::Array(endpoints)),
-            );
-            if let Some(c) = &zenoh_config {
-                params.insert("zenoh_config".to_string(), synthetic(c.clone()));
+            let import = view
+                .add_node(link_node(IMPORT_NODE, IMPORT_EXEC, host))
+                .expect("`@` is not allowed in node ids");
+            let ports: Vec<String> = imports.keys().cloned().collect();
+            import
+                .params
+                .insert("imports".into(), Located::new(ports.into()));
+            import
+                .params
+                .insert("connect".into(), Located::new(endpoints.into()));
+        }
+        if let Some(c) = &host_spec.zenoh_config {
+            for id in [EXPORT_NODE, IMPORT_NODE] {
+                if let Ok(link) = view.node_mut(id) {
+                    let config = toml::Value::String(c.to_string());
+                    link.params
+                        .insert("zenoh_config".into(), Located::new(config));
+                }
             }
-            spec.node.push(synthetic(link_node(
-                IMPORT_NODE,
-                IMPORT_EXEC,
-                host,
-                params,
-                BTreeMap::new(),
-                link_restart,
-            )));
         }
-        Graph {
-            path: self.path.clone(),
-            source: self.source.clone(),
-            spec,
-            warnings: self.warnings.clone(),
-            host: Some(host.to_string()),
-            profile: self.profile.clone(),
-            index: Default::default(),
-        }
+        view.host = Some(host.to_string());
+        view
     }
 }
 
-fn link_node(
-    id: &str,
-    exec: &str,
-    host: &str,
-    params: BTreeMap<String, Spanned<toml::Value>>,
-    inputs: BTreeMap<String, Spanned<InputSpec>>,
-    restart: Option<Spanned<RestartSpec>>,
-) -> NodeSpec {
-    NodeSpec {
-        id: synthetic(id.to_string()),
-        exec: synthetic(exec.to_string()),
-        args: vec![],
-        env: BTreeMap::new(),
-        params,
-        inputs,
-        outputs: BTreeMap::new(),
-        restart,
-        wake: Default::default(),
-        align: None,
-        contract: true,
-        host: Some(synthetic(host.to_string())),
-        remote: false,
-    }
+/// One end of a host's Zenoh links, restarted like any node that fails.
+fn link_node(id: &str, exec: &str, host: &str) -> NodeSpec {
+    let mut node = NodeSpec::new(id, exec);
+    node.host = Some(Located::new(host.to_string()));
+    node.restart = Some(Located::new(RestartSpec {
+        policy: RestartPolicy::OnFailure,
+        ..RestartSpec::default()
+    }));
+    node
 }
 
 #[cfg(test)]
@@ -309,9 +245,7 @@ inputs = { a = "heavy/out", b = "src/tick" }
 "#;
 
     fn ids(g: &Graph) -> Vec<(String, bool)> {
-        g.nodes()
-            .map(|n| (n.id.get_ref().clone(), n.remote))
-            .collect()
+        g.nodes().map(|n| ((*n.id).clone(), n.remote)).collect()
     }
 
     #[test]
@@ -333,14 +267,14 @@ inputs = { a = "heavy/out", b = "src/tick" }
         // The local sink is the only graph consumer of src/tick besides the export.
         assert_eq!(robot.consumers("src", "tick").len(), 2);
         let export = robot.node(EXPORT_NODE).unwrap();
-        assert_eq!(export.inputs["src/tick"].get_ref().0.queue, 7);
+        assert_eq!(export.inputs["src/tick"].0.queue, 7);
         assert_eq!(
-            export.params["importers"].get_ref().to_string(),
+            export.params["importers"].to_string(),
             r#"{ "src/tick" = ["gpu"] }"#
         );
         let import = robot.node(IMPORT_NODE).unwrap();
         assert_eq!(
-            import.params["connect"].get_ref().to_string(),
+            import.params["connect"].to_string(),
             r#"["tcp/127.0.0.1:7448"]"#
         );
 

@@ -3,13 +3,17 @@
 pub mod check;
 pub mod diag;
 pub mod dot;
+pub mod edit;
 pub mod exec;
 pub mod hosts;
+pub mod located;
 pub mod profile;
 pub mod spec;
 pub mod validation;
 
 pub use diag::{Diagnostic, Diagnostics, Severity};
+pub use edit::{DeriveError, DerivedGraph, EditError};
+pub use located::Located;
 pub use spec::{
     AlignPolicy, AlignSpec, Dim, GraphSpec, HostSpec, InputTable, NodeSpec, OutputSpec, Overflow,
     RestartPolicy, RestartSpec, WakeMode,
@@ -87,7 +91,7 @@ impl Graph {
     }
 
     pub fn name(&self) -> &str {
-        self.spec.graph.get_ref().name.get_ref()
+        &self.spec.graph.name
     }
 
     /// Directory that relative paths in the file are resolved against.
@@ -99,12 +103,12 @@ impl Graph {
     }
 
     pub fn nodes(&self) -> impl Iterator<Item = &NodeSpec> {
-        self.spec.node.iter().map(|n| n.get_ref())
+        self.spec.node.iter().map(|n| &**n)
     }
 
     /// The node with this id (the first one, if the file repeats an id).
     pub fn node(&self, id: &str) -> Option<&NodeSpec> {
-        self.position(id).map(|i| self.spec.node[i].get_ref())
+        self.position(id).map(|i| &*self.spec.node[i])
     }
 
     /// Where the node with this id is in the file's `[[node]]` list.
@@ -112,7 +116,7 @@ impl Graph {
         let index = self.index.get_or_init(|| {
             let mut index = HashMap::with_capacity(self.spec.node.len());
             for (i, n) in self.nodes().enumerate() {
-                index.entry(n.id.get_ref().clone()).or_insert(i);
+                index.entry((*n.id).clone()).or_insert(i);
             }
             index
         });
@@ -120,7 +124,7 @@ impl Graph {
     }
 
     pub fn output(&self, node: &str, output: &str) -> Option<&OutputSpec> {
-        self.node(node)?.outputs.get(output).map(|o| o.get_ref())
+        self.node(node)?.outputs.get(output).map(|o| &**o)
     }
 
     /// Every input connected to `node/output`.
@@ -128,9 +132,9 @@ impl Graph {
         let mut out = vec![];
         for n in self.nodes() {
             for (name, input) in &n.inputs {
-                let spec = &input.get_ref().0;
+                let spec = &input.0;
                 if let Some(from) = &spec.from
-                    && split_port(from.get_ref()) == Some((node, output))
+                    && split_port(from) == Some((node, output))
                 {
                     out.push(Consumer {
                         node: n,

@@ -6,7 +6,12 @@ use super::Graph;
 impl Graph {
     /// The graph with profile `name` applied to every input ([`spec::ProfileSpec`]).
     pub fn with_profile(mut self, name: &str) -> Result<Graph, String> {
-        let Some(profile) = self.spec.profile.get(name).map(|p| p.get_ref().clone()) else {
+        let Some(profile) = self
+            .spec
+            .profile
+            .get(name)
+            .map(|p| super::spec::ProfileSpec::clone(p))
+        else {
             let known: Vec<&str> = self.spec.profile.keys().map(String::as_str).collect();
             return Err(format!(
                 "{}: no profile {name:?} (the graph has: {})",
@@ -19,10 +24,10 @@ impl Graph {
             ));
         };
         for node in &mut self.spec.node {
-            let node = node.get_mut();
-            let overrides = profile.for_node(node.id.get_ref());
+            let node = &mut **node;
+            let overrides = profile.for_node(&node.id);
             for input in node.inputs.values_mut() {
-                overrides.apply(&mut input.get_mut().0);
+                overrides.apply(&mut input.0);
             }
         }
         self.profile = Some(name.to_string());
@@ -65,7 +70,7 @@ inputs = { t = "a/tick" }
 "#;
 
     fn input<'g>(g: &'g Graph, node: &str) -> &'g crate::graph::InputTable {
-        &g.node(node).unwrap().inputs["t"].get_ref().0
+        &g.node(node).unwrap().inputs["t"].0
     }
 
     #[test]

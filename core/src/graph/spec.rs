@@ -1,32 +1,32 @@
 //! The graph file (`graph.toml`) as data. Fields that a diagnostic may point at keep their
-//! source span ([`Spanned`]), so every error can name its file, line and key.
+//! source span ([`Located`]), so every error can name its file, line and key.
 
+pub use super::located::Located;
 use crate::tensor::{DType, PayloadSizeError};
 use serde::de::{self, Deserializer, MapAccess, Visitor};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
-use toml::Spanned;
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphSpec {
-    pub graph: Spanned<GraphMeta>,
+    pub graph: Located<GraphMeta>,
     /// Machines of a graph split across hosts (none: everything runs on this one).
     #[serde(default)]
-    pub hosts: BTreeMap<String, Spanned<HostSpec>>,
+    pub hosts: BTreeMap<String, Located<HostSpec>>,
     #[serde(default)]
-    pub node: Vec<Spanned<NodeSpec>>,
+    pub node: Vec<Located<NodeSpec>>,
     /// Named delivery profiles (`gradeflow run --profile NAME`), like ROS 2's QoS presets.
     #[serde(default)]
-    pub profile: BTreeMap<String, Spanned<ProfileSpec>>,
+    pub profile: BTreeMap<String, Located<ProfileSpec>>,
 }
 
 /// How the graph's inputs deliver under a profile: each key given here replaces that key of
 /// every input, and `[profile.NAME.node.ID]` replaces keys again for one node's inputs. A
 /// graph stays lossless for evaluation and gets, for example, a `live` profile for
 /// deployment whose inputs drop what is too old to be worth computing.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProfileSpec {
     #[serde(default)]
@@ -39,11 +39,11 @@ pub struct ProfileSpec {
     pub max_age_ms: Option<u64>,
     /// Per node id, keys that replace the profile's own for that node's inputs.
     #[serde(default)]
-    pub node: BTreeMap<String, Spanned<InputOverrides>>,
+    pub node: BTreeMap<String, Located<InputOverrides>>,
 }
 
 /// Input keys a profile replaces.
-#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputOverrides {
     #[serde(default)]
@@ -80,7 +80,7 @@ impl ProfileSpec {
             max_age_ms: self.max_age_ms,
         };
         match self.node.get(id) {
-            Some(n) => all.then(*n.get_ref()),
+            Some(n) => all.then(**n),
             None => all,
         }
     }
@@ -88,59 +88,59 @@ impl ProfileSpec {
 
 /// One machine of a multi-host graph. Edges between hosts travel over Zenoh; edges within
 /// a host stay on iceoryx2.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct HostSpec {
     /// The Zenoh endpoint this host's outputs are served on, which other hosts connect to
     /// (`tcp/10.0.0.5:7447`, `tls/gpu.local:7447`). Needed when another host consumes them.
     #[serde(default)]
-    pub endpoint: Option<Spanned<String>>,
+    pub endpoint: Option<Located<String>>,
     /// A Zenoh config file (json5, relative to the graph file) for this host's links: TLS,
     /// user/password authentication, access control. See `zenoh/` for templates.
     #[serde(default)]
-    pub zenoh_config: Option<Spanned<String>>,
+    pub zenoh_config: Option<Located<String>>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphMeta {
     /// Namespaces the graph's shared-memory services: `gradeflow/<name>/...`.
-    pub name: Spanned<String>,
+    pub name: Located<String>,
     #[serde(default)]
     pub description: String,
     /// The host of nodes without `host` in a multi-host graph.
     #[serde(default)]
-    pub default_host: Option<Spanned<String>>,
+    pub default_host: Option<Located<String>>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct NodeSpec {
-    pub id: Spanned<String>,
+    pub id: Located<String>,
     /// A workspace binary name, or a path (containing `/`) relative to the graph file.
-    pub exec: Spanned<String>,
+    pub exec: Located<String>,
     #[serde(default)]
     pub args: Vec<String>,
     #[serde(default)]
-    pub env: BTreeMap<String, Spanned<String>>,
+    pub env: BTreeMap<String, Located<String>>,
     #[serde(default)]
-    pub params: BTreeMap<String, Spanned<toml::Value>>,
+    pub params: BTreeMap<String, Located<toml::Value>>,
     #[serde(default)]
-    pub inputs: BTreeMap<String, Spanned<InputSpec>>,
+    pub inputs: BTreeMap<String, Located<InputSpec>>,
     #[serde(default)]
-    pub outputs: BTreeMap<String, Spanned<OutputSpec>>,
+    pub outputs: BTreeMap<String, Located<OutputSpec>>,
     #[serde(default)]
-    pub restart: Option<Spanned<RestartSpec>>,
+    pub restart: Option<Located<RestartSpec>>,
     #[serde(default)]
     pub wake: WakeMode,
     #[serde(default)]
-    pub align: Option<Spanned<AlignSpec>>,
+    pub align: Option<Located<AlignSpec>>,
     /// Ask the executable for its contract (`--contract`) when checking the graph.
     #[serde(default = "yes")]
     pub contract: bool,
     /// The `[hosts]` entry this node runs on (multi-host graphs).
     #[serde(default)]
-    pub host: Option<Spanned<String>>,
+    pub host: Option<Located<String>>,
     /// In a host's view of a multi-host graph: a node of another host whose outputs arrive
     /// over Zenoh. It is not started here, and its inputs are not part of this view.
     #[serde(skip)]
@@ -152,23 +152,43 @@ fn yes() -> bool {
 }
 
 impl NodeSpec {
+    /// A node running `exec`, with every other key at its default (as if the file gave only
+    /// `id` and `exec`).
+    pub fn new(id: &str, exec: &str) -> NodeSpec {
+        NodeSpec {
+            id: Located::new(id.to_string()),
+            exec: Located::new(exec.to_string()),
+            args: vec![],
+            env: BTreeMap::new(),
+            params: BTreeMap::new(),
+            inputs: BTreeMap::new(),
+            outputs: BTreeMap::new(),
+            restart: None,
+            wake: WakeMode::default(),
+            align: None,
+            contract: yes(),
+            host: None,
+            remote: false,
+        }
+    }
+
     pub fn restart(&self) -> RestartSpec {
         self.restart
             .as_ref()
-            .map(|r| r.get_ref().clone())
+            .map(|r| RestartSpec::clone(r))
             .unwrap_or_default()
     }
 
     pub fn align(&self) -> AlignSpec {
         self.align
             .as_ref()
-            .map(|a| a.get_ref().clone())
+            .map(|a| AlignSpec::clone(a))
             .unwrap_or_default()
     }
 
     /// Source nodes have no connected inputs; `--frames N` limits what they emit.
     pub fn is_source(&self) -> bool {
-        self.inputs.values().all(|i| i.get_ref().0.from.is_none())
+        self.inputs.values().all(|i| i.0.from.is_none())
     }
 }
 
@@ -194,11 +214,11 @@ pub enum Overflow {
     Latest,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputTable {
     /// `"node/output"`; absent for an input that is declared but not connected.
-    pub from: Option<Spanned<String>>,
+    pub from: Option<Located<String>>,
     #[serde(default = "default_queue")]
     pub queue: usize,
     #[serde(default)]
@@ -222,8 +242,24 @@ pub fn default_queue() -> usize {
     4
 }
 
+impl InputTable {
+    /// Every key at its default, connected to `from` (`"node/output"`): what the shorthand
+    /// `name = "node/output"` means, built from the same defaults as a table.
+    pub fn connected(from: &str) -> InputTable {
+        let no_keys = de::value::MapDeserializer::<_, de::value::Error>::new(std::iter::empty::<(
+            &str,
+            &str,
+        )>());
+        let mut table =
+            InputTable::deserialize(no_keys).expect("every input key but `from` has a default");
+        table.from = Some(Located::new(from.to_string()));
+        table
+    }
+}
+
 /// An input: either the shorthand `name = "node/output"` or a table.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize)]
+#[serde(transparent)]
 pub struct InputSpec(pub InputTable);
 
 impl<'de> Deserialize<'de> for InputSpec {
@@ -235,16 +271,7 @@ impl<'de> Deserialize<'de> for InputSpec {
                 f.write_str("\"node/output\" or a table with `from`, `queue`, `overflow`")
             }
             fn visit_str<E: de::Error>(self, v: &str) -> Result<InputSpec, E> {
-                Ok(InputSpec(InputTable {
-                    // The span of the whole value is attached by the enclosing Spanned.
-                    from: Some(Spanned::new(0..0, v.to_string())),
-                    queue: default_queue(),
-                    overflow: Overflow::default(),
-                    required: true,
-                    dtype: None,
-                    shape: None,
-                    max_age_ms: None,
-                }))
+                Ok(InputSpec(InputTable::connected(v)))
             }
             fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<InputSpec, A::Error> {
                 InputTable::deserialize(de::value::MapAccessDeserializer::new(map)).map(InputSpec)
@@ -254,7 +281,7 @@ impl<'de> Deserialize<'de> for InputSpec {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
     pub dtype: DType,

@@ -18,7 +18,7 @@ pub fn check_validations(graph: &Graph, nodes: &[(&NodeSpec, PathBuf)], rep: &mu
         let results: Vec<Result<Validation, String>> = std::thread::scope(|s| {
             let running: Vec<_> = chunk
                 .iter()
-                .map(|(n, exe)| s.spawn(move || exec::validate(exe, &graph.path, n.id.get_ref())))
+                .map(|(n, exe)| s.spawn(move || exec::validate(exe, &graph.path, &n.id)))
                 .collect();
             running
                 .into_iter()
@@ -36,7 +36,7 @@ pub fn check_validations(graph: &Graph, nodes: &[(&NodeSpec, PathBuf)], rep: &mu
                     }
                     answers.push((n, v));
                 }
-                Err(msg) => rep.error(n.exec.span(), format!("node.{}.exec", n.id.get_ref()), msg),
+                Err(msg) => rep.error(n.exec.span(), format!("node.{}.exec", n.id), msg),
             }
         }
     }
@@ -45,7 +45,7 @@ pub fn check_validations(graph: &Graph, nodes: &[(&NodeSpec, PathBuf)], rep: &mu
 
 /// A refusal at the line of the key it names in the node's entry.
 fn report(rep: &mut Reporter, n: &NodeSpec, r: &Refusal) {
-    let id = n.id.get_ref();
+    let id = &n.id;
     let (key, span) = match r.key.as_deref() {
         Some(k) => (format!("node.{id}.{k}"), span_of(n, k)),
         None => (format!("node.{id}"), n.id.span()),
@@ -54,14 +54,14 @@ fn report(rep: &mut Reporter, n: &NodeSpec, r: &Refusal) {
 }
 
 /// Where `params.x`, `inputs.x` or `outputs.x` is written, else the node's id.
-fn span_of(n: &NodeSpec, key: &str) -> Range<usize> {
+fn span_of(n: &NodeSpec, key: &str) -> Option<Range<usize>> {
     let found = match key.split_once('.') {
-        Some(("params", k)) => n.params.get(k).map(|v| v.span()),
-        Some(("inputs", k)) => n.inputs.get(k).map(|v| v.span()),
-        Some(("outputs", k)) => n.outputs.get(k).map(|v| v.span()),
+        Some(("params", k)) => n.params.get(k).and_then(|v| v.span()),
+        Some(("inputs", k)) => n.inputs.get(k).and_then(|v| v.span()),
+        Some(("outputs", k)) => n.outputs.get(k).and_then(|v| v.span()),
         _ => None,
     };
-    found.unwrap_or_else(|| n.id.span())
+    found.or_else(|| n.id.span())
 }
 
 /// Every input a node unpacks must be packed the same way by its producer.
@@ -71,7 +71,7 @@ fn compare_packing(answers: &[(&NodeSpec, Validation)], rep: &mut Reporter) {
         .flat_map(|(n, v)| {
             v.outputs
                 .iter()
-                .map(|(o, parts)| ((n.id.get_ref().as_str(), o.as_str()), parts.as_slice()))
+                .map(|(o, parts)| ((n.id.as_str(), o.as_str()), parts.as_slice()))
         })
         .collect();
     for (n, v) in answers {
@@ -79,17 +79,17 @@ fn compare_packing(answers: &[(&NodeSpec, Validation)], rep: &mut Reporter) {
             let Some(i) = n.inputs.get(input) else {
                 continue;
             };
-            let Some(from) = &i.get_ref().0.from else {
+            let Some(from) = &i.0.from else {
                 continue;
             };
-            let Some(got) = split_port(from.get_ref()).and_then(|p| packed.get(&p)) else {
+            let Some(got) = split_port(from).and_then(|p| packed.get(&p)) else {
                 continue;
             };
             if let Err(msg) = compare_parts(got, want) {
                 rep.error(
                     i.span(),
-                    format!("node.{}.inputs.{input}", n.id.get_ref()),
-                    format!("{}: {msg}", from.get_ref()),
+                    format!("node.{}.inputs.{input}", n.id),
+                    format!("{}: {msg}", from),
                 );
             }
         }

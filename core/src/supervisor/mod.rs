@@ -7,7 +7,7 @@ pub mod summary;
 
 use crate::counters::Counters;
 use crate::error::{EXIT_CONFIG, Error, Result};
-use crate::graph::{Graph, RestartPolicy, check, split_port};
+use crate::graph::{Graph, RestartPolicy, exec, split_port};
 use crate::node::{self, stop_requested};
 use crate::stats::NodeStats;
 use crate::transport::{self, Ipc};
@@ -119,8 +119,8 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     let iox = transport::create_iox_node(&supervisor_node_name(&namespace))?;
     let mut procs = Vec::new();
     for n in start_order(graph).into_iter().filter(|n| !n.remote) {
-        let id = n.id.get_ref().clone();
-        let exe = check::resolve_exec(graph, n.exec.get_ref()).map_err(Error::Usage)?;
+        let id = (*n.id).clone();
+        let exe = exec::resolve_exec(graph, &n.exec).map_err(Error::Usage)?;
         let ports = (n.inputs.len(), n.outputs.len());
         let counters = counters_path(&namespace, &id);
         Counters::create(&counters, ports.0, ports.1)?;
@@ -202,7 +202,7 @@ impl Supervisor<'_> {
             cmd.env(node::env::PROFILE, profile);
         }
         for (k, v) in &spec.env {
-            cmd.env(k, v.get_ref());
+            cmd.env(k, &**v);
         }
         if p.is_source
             && let Some(n) = self.opts.max_frames
@@ -562,13 +562,7 @@ impl Supervisor<'_> {
                 continue;
             };
             for (input, (name, table)) in spec.inputs.iter().enumerate() {
-                let Some((src, out)) = table
-                    .get_ref()
-                    .0
-                    .from
-                    .as_ref()
-                    .and_then(|f| split_port(f.get_ref()))
-                else {
+                let Some((src, out)) = table.0.from.as_ref().and_then(|f| split_port(f)) else {
                     continue;
                 };
                 let out_index = self
@@ -669,29 +663,21 @@ fn ensure_not_running(graph: &str) -> Result<()> {
 
 /// Consumers before producers, so lossless edges are connected before frames flow.
 fn start_order(graph: &Graph) -> Vec<&crate::graph::NodeSpec> {
-    let mut depth: std::collections::HashMap<&str, usize> = graph
-        .nodes()
-        .map(|n| (n.id.get_ref().as_str(), 0))
-        .collect();
+    let mut depth: std::collections::HashMap<&str, usize> =
+        graph.nodes().map(|n| (n.id.as_str(), 0)).collect();
     // The graph is acyclic (checked at load), so this settles within |nodes| rounds.
     for _ in 0..graph.spec.node.len() {
         for n in graph.nodes() {
             for input in n.inputs.values() {
-                if let Some((src, _)) = input
-                    .get_ref()
-                    .0
-                    .from
-                    .as_ref()
-                    .and_then(|f| split_port(f.get_ref()))
-                {
+                if let Some((src, _)) = input.0.from.as_ref().and_then(|f| split_port(f)) {
                     let d = depth[src] + 1;
-                    let e = depth.get_mut(n.id.get_ref().as_str()).expect("known node");
+                    let e = depth.get_mut(n.id.as_str()).expect("known node");
                     *e = (*e).max(d);
                 }
             }
         }
     }
     let mut nodes: Vec<_> = graph.nodes().collect();
-    nodes.sort_by_key(|n| std::cmp::Reverse(depth[n.id.get_ref().as_str()]));
+    nodes.sort_by_key(|n| std::cmp::Reverse(depth[n.id.as_str()]));
     nodes
 }

@@ -105,10 +105,10 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
     let mut inputs: BTreeMap<String, String> = BTreeMap::new();
     let mut ports: BTreeMap<String, OutputSpec> = BTreeMap::new();
     for (name, input) in &ctx.spec().inputs {
-        let Some(from) = input.get_ref().0.from.as_ref() else {
+        let Some(from) = input.0.from.as_ref() else {
             continue;
         };
-        let p = from.get_ref().clone();
+        let p = from.to_string();
         let (n, o) = split_port(&p).expect("checked when the graph was loaded");
         let spec = ctx
             .graph()

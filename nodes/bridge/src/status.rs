@@ -64,7 +64,7 @@ impl StatusBoard {
         let iox = transport::create_iox_node(&transport::iox_node_name(&ns, reader))?;
         let mut nodes = vec![];
         for n in graph.nodes().filter(|n| !n.remote) {
-            let id = n.id.get_ref().clone();
+            let id = (*n.id).clone();
             let sub = transport::open_stats_service(&iox, &ns, &id)?
                 .subscriber_builder()
                 .create()

@@ -197,8 +197,8 @@ fn representation(ctx: &NodeContext) -> Result<Representation> {
 
 /// `[chirps, samples]` when the graph declares the upstream shape of `raw` concretely.
 fn declared_input(ctx: &NodeContext) -> Option<[usize; 2]> {
-    let from = ctx.spec().inputs.get("raw")?.get_ref().0.from.as_ref()?;
-    let (node, port) = split_port(from.get_ref())?;
+    let from = ctx.spec().inputs.get("raw")?.0.from.as_ref()?;
+    let (node, port) = split_port(from)?;
     let dims: Vec<u64> = ctx
         .graph()
         .output(node, port)?

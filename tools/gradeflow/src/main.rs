@@ -186,7 +186,7 @@ fn run_graph(g: &Graph, args: &RunArgs) -> Result<ExitCode> {
         let remote: Vec<&str> = view
             .nodes()
             .filter(|n| n.remote)
-            .map(|n| n.id.get_ref().as_str())
+            .map(|n| n.id.as_str())
             .collect();
         tracing::info!(
             "host {h:?} of graph {:?}; from other hosts: {}",
@@ -262,12 +262,7 @@ fn check_cmd(path: &std::path::Path, structure_only: bool, profile: Option<&str>
     }
     let edges: usize = g
         .nodes()
-        .map(|n| {
-            n.inputs
-                .values()
-                .filter(|i| i.get_ref().0.from.is_some())
-                .count()
-        })
+        .map(|n| n.inputs.values().filter(|i| i.0.from.is_some()).count())
         .sum();
     println!(
         "{}: ok — graph {:?}, {} nodes, {edges} edges",

@@ -8,12 +8,10 @@
 use crate::{RunArgs, load, run_graph};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use gradeflow_core::graph::{Graph, split_port};
+use gradeflow_core::graph::{Graph, NodeSpec, Overflow, split_port};
 use gradeflow_mcap::{compare as cmp, reader, view};
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use toml::{Table, Value};
 
 #[derive(Args)]
 pub struct RecordArgs {
@@ -29,7 +27,7 @@ pub struct RecordArgs {
     no_views: bool,
     /// Queue depth of the recorder's lossless inputs.
     #[arg(long, default_value_t = 8)]
-    queue: u32,
+    queue: usize,
     /// Write the recorder's report (counts, MB/s, losses) as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -96,92 +94,37 @@ fn absolute(p: &Path) -> Result<PathBuf> {
     std::path::absolute(p).with_context(|| format!("cannot resolve {}", p.display()))
 }
 
-fn nodes(doc: &mut Table) -> Result<&mut Vec<Value>> {
-    match doc.get_mut("node") {
-        Some(Value::Array(a)) => Ok(a),
-        _ => bail!("the graph has no [[node]] entries"),
-    }
-}
-
-fn unique_id(doc: &Table, want: &str) -> String {
-    let taken: BTreeSet<&str> = match doc.get("node") {
-        Some(Value::Array(a)) => a
-            .iter()
-            .filter_map(|n| n.get("id").and_then(Value::as_str))
-            .collect(),
-        _ => BTreeSet::new(),
-    };
-    (0..)
-        .map(|i| {
-            if i == 0 {
-                want.to_string()
-            } else {
-                format!("{want}{i}")
-            }
-        })
-        .find(|id| !taken.contains(id.as_str()))
-        .expect("some id is free")
-}
-
-/// A recorder node recording `ports` of the graph to `path`.
-fn recorder_node(
-    doc: &Table,
+/// Add a recorder node recording `ports` of the graph to `path`.
+fn add_recorder(
+    g: &mut Graph,
     ports: &[String],
     path: &Path,
     views: bool,
-    queue: u32,
+    queue: usize,
     report: Option<&Path>,
-) -> Value {
-    let mut inputs = Table::new();
+) -> Result<()> {
+    let id = g.free_id("record");
+    g.add_node(NodeSpec::new(&id, "gradeflow-record"))?;
     for (i, port) in ports.iter().enumerate() {
-        let mut input = Table::new();
-        input.insert("from".into(), port.clone().into());
-        input.insert("queue".into(), i64::from(queue).into());
-        inputs.insert(format!("t{i}"), input.into());
+        g.connect(port, &id, &format!("t{i}"))?.queue = queue;
     }
-    let mut params = Table::new();
-    params.insert("path".into(), path.display().to_string().into());
-    params.insert("auto_views".into(), views.into());
+    g.set_param(&id, "path", path.display().to_string())?;
+    g.set_param(&id, "auto_views", views)?;
     if let Some(r) = report {
-        params.insert("report".into(), r.display().to_string().into());
+        g.set_param(&id, "report", r.display().to_string())?;
     }
-    let mut node = Table::new();
-    node.insert("id".into(), unique_id(doc, "record").into());
-    node.insert("exec".into(), "gradeflow-record".into());
-    node.insert("params".into(), params.into());
-    node.insert("inputs".into(), inputs.into());
-    node.into()
+    Ok(())
 }
 
-/// Write `doc` beside `like` as a hidden derived graph, load it, run it, remove it.
-fn run_derived(like: &Path, suffix: &str, doc: &Table, run: &RunArgs) -> Result<ExitCode> {
-    let dir = like
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let stem = like
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let path = dir.join(format!(".{stem}.{suffix}.{}.toml", std::process::id()));
-    let text = format!(
-        "# Derived by `gradeflow {suffix}` from {}; removed when the run ends.\n{}",
-        like.display(),
-        toml::to_string(doc).context("cannot write the derived graph")?
-    );
-    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
-    let result = match load(&path) {
-        Some(g) => run_graph(&g, run),
-        None => Ok(ExitCode::FAILURE),
-    };
-    let _ = std::fs::remove_file(&path);
-    result
-}
-
-fn parse(g: &Graph) -> Result<Table> {
-    g.source
-        .parse::<Table>()
-        .with_context(|| format!("cannot parse {}", g.path.display()))
+/// Run `g`, derived from the graph the user gave, from a hidden file beside it.
+fn run_derived(g: &Graph, purpose: &str, run: &RunArgs) -> Result<ExitCode> {
+    match g.derive(purpose) {
+        Ok(derived) => run_graph(&derived, run),
+        Err(e) => {
+            eprintln!("{e}");
+            Ok(ExitCode::FAILURE)
+        }
+    }
 }
 
 pub fn record(args: RecordArgs) -> Result<ExitCode> {
@@ -190,11 +133,7 @@ pub fn record(args: RecordArgs) -> Result<ExitCode> {
     };
     let all: Vec<String> = g
         .nodes()
-        .flat_map(|n| {
-            n.outputs
-                .keys()
-                .map(move |o| format!("{}/{o}", n.id.get_ref()))
-        })
+        .flat_map(|n| n.outputs.keys().map(move |o| format!("{}/{o}", n.id)))
         .collect();
     let topics = if args.topics.is_empty() {
         all.clone()
@@ -213,18 +152,17 @@ pub fn record(args: RecordArgs) -> Result<ExitCode> {
     }
     let output = absolute(&args.output)?;
     let report = args.report.as_deref().map(absolute).transpose()?;
-    let mut doc = parse(&g)?;
-    let node = recorder_node(
-        &doc,
+    let mut g = g;
+    add_recorder(
+        &mut g,
         &topics,
         &output,
         !args.no_views,
         args.queue,
         report.as_deref(),
-    );
-    nodes(&mut doc)?.push(node);
+    )?;
     eprintln!("recording {} to {}", topics.join(", "), output.display());
-    run_derived(&args.graph, "record", &doc, &args.run)
+    run_derived(&g, "record", &args.run)
 }
 
 pub fn view(args: ViewArgs) -> Result<ExitCode> {
@@ -236,8 +174,8 @@ pub fn view(args: ViewArgs) -> Result<ExitCode> {
         .flat_map(|n| {
             n.outputs
                 .iter()
-                .filter(|(_, spec)| view::auto_view(spec.get_ref()).is_some())
-                .map(move |(o, _)| format!("{}/{o}", n.id.get_ref()))
+                .filter(|(_, spec)| view::auto_view(spec).is_some())
+                .map(move |(o, _)| format!("{}/{o}", n.id))
         })
         .collect();
     let topics = if args.topics.is_empty() {
@@ -254,32 +192,24 @@ pub fn view(args: ViewArgs) -> Result<ExitCode> {
             );
         }
     }
-    let mut doc = parse(&g)?;
-    let mut inputs = Table::new();
+    let mut g = g;
+    let id = g.free_id("foxglove");
+    g.add_node(NodeSpec::new(&id, "gradeflow-foxglove"))?;
     for (i, port) in topics.iter().enumerate() {
-        let mut input = Table::new();
-        input.insert("from".into(), port.clone().into());
         // A viewer takes the latest frame and never holds the graph back.
-        input.insert("queue".into(), 1.into());
-        input.insert("overflow".into(), "latest".into());
-        inputs.insert(format!("t{i}"), input.into());
+        let input = g.connect(port, &id, &format!("t{i}"))?;
+        input.queue = 1;
+        input.overflow = Overflow::Latest;
     }
-    let mut params = Table::new();
-    params.insert("host".into(), args.host.clone().into());
-    params.insert("port".into(), i64::from(args.port).into());
-    let mut node = Table::new();
-    node.insert("id".into(), unique_id(&doc, "foxglove").into());
-    node.insert("exec".into(), "gradeflow-foxglove".into());
-    node.insert("params".into(), params.into());
-    node.insert("inputs".into(), inputs.into());
-    nodes(&mut doc)?.push(node.into());
+    g.set_param(&id, "host", args.host.clone())?;
+    g.set_param(&id, "port", i64::from(args.port))?;
     eprintln!(
         "showing {} in Foxglove: Open connection, ws://{}:{}",
         topics.join(", "),
         args.host,
         args.port
     );
-    run_derived(&args.graph, "view", &doc, &args.run)
+    run_derived(&g, "view", &args.run)
 }
 
 pub fn replay(args: ReplayArgs) -> Result<ExitCode> {
@@ -307,41 +237,26 @@ pub fn replay(args: ReplayArgs) -> Result<ExitCode> {
     let Some(g) = load(&graph_path) else {
         return Ok(ExitCode::FAILURE);
     };
-    let mut doc = parse(&g)?;
+    let mut derived = g.clone();
     let mut fifos = vec![];
     let step_dir = tempfile_dir()?;
     let mut replayed = vec![];
-    for (i, n) in g.nodes().enumerate() {
-        let id = n.id.get_ref();
-        let ports: Vec<&String> = n.outputs.keys().collect();
+    for n in g.nodes() {
+        let id = n.id.as_str();
         if !n.is_source()
-            || !ports
-                .iter()
+            || !n
+                .outputs
+                .keys()
                 .any(|o| recorded.contains(&format!("{id}/{o}")))
         {
             continue;
         }
+        let mut replay = NodeSpec::new(id, "gradeflow-replay");
         // Outputs that were not recorded are dropped, unless something consumes them.
-        let mut outputs = Table::new();
         for (o, spec) in &n.outputs {
             let port = format!("{id}/{o}");
             if recorded.contains(&port) {
-                let mut t = Table::new();
-                t.insert("dtype".into(), spec.get_ref().dtype.name().into());
-                let shape: Vec<Value> = spec
-                    .get_ref()
-                    .shape
-                    .iter()
-                    .map(|d| match d {
-                        gradeflow_core::graph::Dim::Fixed(v) => Value::Integer(*v as i64),
-                        gradeflow_core::graph::Dim::Symbol(s) => Value::String(s.clone()),
-                    })
-                    .collect();
-                t.insert("shape".into(), shape.into());
-                if let Some(m) = spec.get_ref().max_bytes {
-                    t.insert("max_bytes".into(), (m as i64).into());
-                }
-                outputs.insert(o.clone(), t.into());
+                replay.outputs.insert(o.clone(), spec.clone());
             } else if !g.consumers(id, o).is_empty() {
                 bail!(
                     "{}: {port} is consumed in {} but was not recorded (recorded: {})",
@@ -351,24 +266,18 @@ pub fn replay(args: ReplayArgs) -> Result<ExitCode> {
                 );
             }
         }
-        let mut params = Table::new();
-        params.insert("path".into(), recording.display().to_string().into());
-        params.insert("speed".into(), args.speed.into());
-        params.insert("loop".into(), args.looping.into());
-        params.insert("retime".into(), (!args.original_times).into());
+        derived.replace_node(replay)?;
+        derived.set_param(id, "path", recording.display().to_string())?;
+        derived.set_param(id, "speed", args.speed)?;
+        derived.set_param(id, "loop", args.looping)?;
+        derived.set_param(id, "retime", !args.original_times)?;
         if args.step {
             let fifo = step_dir.join(format!("{id}.step"));
             make_fifo(&fifo)?;
-            params.insert("step".into(), fifo.display().to_string().into());
+            derived.set_param(id, "step", fifo.display().to_string())?;
             fifos.push(fifo);
         }
-        let mut node = Table::new();
-        node.insert("id".into(), id.clone().into());
-        node.insert("exec".into(), "gradeflow-replay".into());
-        node.insert("params".into(), params.into());
-        node.insert("outputs".into(), outputs.into());
-        nodes(&mut doc)?[i] = node.into();
-        replayed.push(id.clone());
+        replayed.push(id.to_string());
     }
     if replayed.is_empty() {
         bail!(
@@ -388,14 +297,13 @@ pub fn replay(args: ReplayArgs) -> Result<ExitCode> {
             .filter(|p| split_port(p).and_then(|(n, o)| g.output(n, o)).is_some())
             .cloned()
             .collect();
-        let node = recorder_node(&doc, &ports, &absolute(out)?, true, 8, None);
-        nodes(&mut doc)?.push(node);
+        add_recorder(&mut derived, &ports, &absolute(out)?, true, 8, None)?;
     }
     if !fifos.is_empty() {
         forward_steps(fifos);
         eprintln!("stepping: press Enter for each frame");
     }
-    let result = run_derived(&graph_path, "replay", &doc, &args.run);
+    let result = run_derived(&derived, "replay", &args.run);
     let _ = std::fs::remove_dir_all(&step_dir);
     result
 }

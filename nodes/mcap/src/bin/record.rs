@@ -88,10 +88,10 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
     // input name → (port, declared spec)
     let mut inputs: BTreeMap<String, (String, OutputSpec)> = BTreeMap::new();
     for (name, input) in &ctx.spec().inputs {
-        let Some(from) = input.get_ref().0.from.as_ref() else {
+        let Some(from) = input.0.from.as_ref() else {
             continue;
         };
-        let port = from.get_ref().clone();
+        let port = from.to_string();
         let (node, out) = split_port(&port).expect("checked when the graph was loaded");
         let spec = ctx
             .graph()
