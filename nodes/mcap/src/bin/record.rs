@@ -5,7 +5,7 @@
 //! inputs what the ring drops is counted per topic. A failed write (a full disk) stops the
 //! recording, keeps the file readable up to its last message and counts what was lost.
 
-use gradeflow_core::graph::{OutputSpec, split_port};
+use gradeflow_core::graph::{Graph, OutputSpec, split_port};
 use gradeflow_core::prelude::*;
 use gradeflow_mcap::view::{self, ViewsEntry};
 use gradeflow_mcap::writer::RecordingWriter;
@@ -106,7 +106,7 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
 
     let io = |e: gradeflow_mcap::writer::WriteError| Error::Usage(e.to_string());
     let mut file = RecordingWriter::create(&path).map_err(io)?;
-    file.attach_graph(&graph_without(&ctx.graph().source, ctx.id()))
+    file.attach_graph(&graph_without(ctx.graph(), ctx.id()))
         .map_err(io)?;
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
     for (port, spec) in &ports {
@@ -291,15 +291,16 @@ fn on_disk(path: &std::path::Path) -> BTreeMap<String, u64> {
 }
 
 /// The graph as it was recorded, without this recorder: a replay of it must not record
-/// over the file it reads.
-fn graph_without(source: &str, id: &str) -> String {
-    let Ok(mut doc) = source.parse::<toml::Table>() else {
-        return source.to_string();
+/// over the file it reads. Read again from its source, so that what is attached is the
+/// file as written (no host view, no profile applied).
+fn graph_without(graph: &Graph, id: &str) -> String {
+    let Ok(mut recorded) = Graph::parse(&graph.path, graph.source.clone()) else {
+        return graph.source.clone();
     };
-    if let Some(toml::Value::Array(nodes)) = doc.get_mut("node") {
-        nodes.retain(|n| n.get("id").and_then(toml::Value::as_str) != Some(id));
-    }
-    toml::to_string(&doc).unwrap_or_else(|_| source.to_string())
+    recorded.retain_nodes(|n| *n.id != id);
+    recorded
+        .to_toml()
+        .unwrap_or_else(|_| graph.source.clone())
 }
 
 fn lost(topics: &BTreeMap<String, TopicReport>) -> u64 {
