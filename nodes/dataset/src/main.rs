@@ -7,18 +7,19 @@
 
 use gradeflow_core::prelude::*;
 use gradeflow_dataset::FrameArray;
+use gradeflow_dataset::format::{Array, RadarKind};
 use gradeflow_fft::{Complex32, iq_from_iiqq_into};
 use std::process::ExitCode;
 
-/// (output, file, numpy dtype, our dtype)
-const ARRAYS: [(&str, &str, &str, DType); 7] = [
-    ("spectrum", "radar.npy", "<f4", DType::F32),
-    ("raw", "radar.npy", "<i2", DType::C32),
-    ("rgb", "rgb.npy", "|u1", DType::U8),
-    ("clear", "clear.npy", "|u1", DType::U8),
-    ("depth", "depth.npy", "<f4", DType::F32),
-    ("intrinsics", "intrinsics.npy", "<f4", DType::F32),
-    ("smoke", "smoke.npy", "<f4", DType::F32),
+/// (output, the array it replays, our dtype)
+const ARRAYS: [(&str, Array, DType); 7] = [
+    ("spectrum", Array::Radar(RadarKind::Spectrum), DType::F32),
+    ("raw", Array::Radar(RadarKind::Raw), DType::C32),
+    ("rgb", Array::Rgb, DType::U8),
+    ("clear", Array::Clear, DType::U8),
+    ("depth", Array::Depth, DType::F32),
+    ("intrinsics", Array::Intrinsics, DType::F32),
+    ("smoke", Array::Smoke, DType::F32),
 ];
 
 fn main() -> ExitCode {
@@ -50,7 +51,7 @@ fn main() -> ExitCode {
             .help("0: as fast as the consumers take them (use lossless inputs)"),
     )
     .param(ParamContract::bool("loop").default(false));
-    for (name, _, _, dtype) in ARRAYS {
+    for (name, _, dtype) in ARRAYS {
         contract = contract.output(PortContract::new(name).dtype(dtype).optional());
     }
     run_node(contract, |ctx| {
@@ -61,10 +62,11 @@ fn main() -> ExitCode {
         let looping: bool = ctx.param("loop")?;
         let data_error = |e: gradeflow_dataset::DatasetError| Error::Contract(e.to_string());
         let mut streams = Vec::new();
-        for (name, file, descr, _) in ARRAYS {
+        for (name, source, _) in ARRAYS {
             if !ctx.spec().outputs.contains_key(name) {
                 continue;
             }
+            let (file, descr) = (source.file(), source.descr());
             let array = FrameArray::open(&dir.join(file)).map_err(data_error)?;
             if array.descr() != descr {
                 return Err(Error::Contract(format!(

@@ -1,26 +1,17 @@
-//! `gradeflow simulate`: a dataset for training and evaluation from the scene simulator.
-//!
-//! The format (documented in `docs/dataset.md`) is a directory of `.npy` arrays with the
-//! frame as the leading axis, plus `meta.json`:
-//! - `radar.npy`: int16 `[N, 64, 3, 4, 512]` raw IIQQ frames as the DCA1000 delivers them,
-//!   or with `--radar spectrum` float32 `[N, 64, 2, 8, 256, 2]`, the `fft` node's output;
-//! - `rgb.npy` / `clear.npy`: uint8 `[N, H, W, 3]` with and without smoke;
-//! - `depth.npy`: float32 `[N, H, W]` z-depth in metres, NaN = invalid;
-//! - `smoke.npy`: float32 `[N, 3]` IR reading, extinction β (1/m), mean transmission;
-//! - `intrinsics.npy`: float32 `[N, 4]` fx, fy, cx, cy;
-//! - `building.npy`, `frame.npy`: uint64 `[N]`, the building seed and frame id.
+//! `gradeflow simulate`: a dataset for training and evaluation from the scene simulator, in
+//! the split format of `gradeflow-dataset` (`nodes/dataset/src/format.rs`, documented in
+//! `docs/frontend.md`), which its node replays.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use gradeflow_camera::{Camera, Intrinsics};
+use gradeflow_dataset::format::{CameraMeta, FORMAT, Meta, RadarKind, RadarMeta, SmokeMeta};
+use gradeflow_dataset::writer::{Frame, Radar, SplitWriter};
 use gradeflow_fft::{Complex32, Config, Processor, Representation};
 use gradeflow_radar::FmcwConfig;
 use gradeflow_radar::sim::{self, SimParams, Synthesizer};
 use gradeflow_scene::Building;
-use npyz::WriterBuilder;
-use std::fs::File;
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Args)]
@@ -61,28 +52,12 @@ pub enum RadarOut {
     Spectrum,
 }
 
-struct Npy<T: npyz::Serialize + npyz::AutoSerialize> {
-    writer: npyz::NpyWriter<T, BufWriter<File>>,
-}
-
-impl<T: npyz::Serialize + npyz::AutoSerialize> Npy<T> {
-    fn create(dir: &Path, name: &str, shape: &[u64]) -> Result<Npy<T>> {
-        let path = dir.join(name);
-        let file =
-            File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
-        let writer = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(shape)
-            .writer(BufWriter::new(file))
-            .begin_nd()?;
-        Ok(Npy { writer })
-    }
-
-    fn push(&mut self, values: &[T]) -> Result<()> {
-        for v in values {
-            self.writer.push(v)?;
+impl RadarOut {
+    fn kind(self) -> RadarKind {
+        match self {
+            RadarOut::Raw => RadarKind::Raw,
+            RadarOut::Spectrum => RadarKind::Spectrum,
         }
-        Ok(())
     }
 }
 
@@ -100,7 +75,6 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode> {
     let k = Intrinsics::with_hfov(a.width, a.height, a.hfov_deg);
     let camera = Camera::new(k, cfg.max_range() as f32);
     let n = a.frames;
-    let (h, w) = (a.height as u64, a.width as u64);
     let [l, t, r, s] = cfg.frame_shape().map(|d| d as u64);
     let mut processor = Processor::new(cfg.loops, cfg.samples, &Config::default())?;
     let repr = Representation::default();
@@ -110,19 +84,27 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode> {
         .map(|&d| d as u64)
         .chain([2])
         .collect();
-    let mut radar_raw = (a.radar == RadarOut::Raw)
-        .then(|| Npy::<i16>::create(&a.out, "radar.npy", &[n, l, t, r, 2 * s]))
-        .transpose()?;
-    let mut radar_spec = (a.radar == RadarOut::Spectrum)
-        .then(|| Npy::<f32>::create(&a.out, "radar.npy", &[&[n][..], &spec_shape].concat()))
-        .transpose()?;
-    let mut rgb = Npy::<u8>::create(&a.out, "rgb.npy", &[n, h, w, 3])?;
-    let mut clear = Npy::<u8>::create(&a.out, "clear.npy", &[n, h, w, 3])?;
-    let mut depth = Npy::<f32>::create(&a.out, "depth.npy", &[n, h, w])?;
-    let mut smoke_out = Npy::<f32>::create(&a.out, "smoke.npy", &[n, 3])?;
-    let mut intr = Npy::<f32>::create(&a.out, "intrinsics.npy", &[n, 4])?;
-    let mut building_ids = Npy::<u64>::create(&a.out, "building.npy", &[n])?;
-    let mut frame_ids = Npy::<u64>::create(&a.out, "frame.npy", &[n])?;
+    let radar_shape: Vec<u64> = match a.radar {
+        RadarOut::Raw => vec![l, t, r, 2 * s],
+        RadarOut::Spectrum => spec_shape,
+    };
+    let meta = Meta {
+        format: FORMAT.into(),
+        frames: n,
+        buildings: (a.first_building..a.first_building + a.buildings).collect(),
+        frame_stride: a.stride,
+        scene_fps: 10.0,
+        radar: RadarMeta::new(
+            a.radar.kind(),
+            "grt-indoor",
+            cfg.range_resolution(),
+            cfg.max_range(),
+            cfg.velocity_resolution(),
+        ),
+        camera: CameraMeta::new(a.width, a.height, k.as_array()),
+        smoke: SmokeMeta::new(a.max_beta),
+    };
+    let mut split = SplitWriter::create(&a.out, meta, &radar_shape)?;
 
     let bar = indicatif::ProgressBar::new(n);
     bar.set_style(
@@ -150,66 +132,31 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode> {
             b.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame_id,
             &mut frame,
         );
-        if let Some(out) = &mut radar_raw {
-            sim::to_iiqq(&frame, &mut words);
-            out.push(&words)?;
-        }
-        if let Some(out) = &mut radar_spec {
-            processor.represent(&frame, &repr, &mut spectrum)?;
-            out.push(&spectrum)?;
-        }
+        let radar = match a.radar {
+            RadarOut::Raw => {
+                sim::to_iiqq(&frame, &mut words);
+                Radar::Raw(&words)
+            }
+            RadarOut::Spectrum => {
+                processor.represent(&frame, &repr, &mut spectrum)?;
+                Radar::Spectrum(&spectrum)
+            }
+        };
         let (smoke, img) = camera.render_scheduled(&scene, a.max_beta);
-        rgb.push(&img.rgb)?;
-        clear.push(&img.clear)?;
-        depth.push(&img.depth)?;
-        smoke_out.push(&[img.ir, smoke.beta, img.mean_transmission])?;
-        intr.push(&k.as_array())?;
-        building_ids.push(&[b])?;
-        frame_ids.push(&[frame_id])?;
+        split.push(&Frame {
+            radar,
+            rgb: &img.rgb,
+            clear: &img.clear,
+            depth: &img.depth,
+            smoke: [img.ir, smoke.beta, img.mean_transmission],
+            intrinsics: k.as_array(),
+            building: b,
+            frame: frame_id,
+        })?;
         bar.inc(1);
     }
     bar.finish();
-    for w in [
-        radar_raw.map(|x| x.writer.finish()),
-        radar_spec.map(|x| x.writer.finish()),
-    ]
-    .into_iter()
-    .flatten()
-    {
-        w?;
-    }
-    rgb.writer.finish()?;
-    clear.writer.finish()?;
-    depth.writer.finish()?;
-    smoke_out.writer.finish()?;
-    intr.writer.finish()?;
-    building_ids.writer.finish()?;
-    frame_ids.writer.finish()?;
-    let meta = serde_json::json!({
-        "format": "gradeflow-sim-v1",
-        "frames": n,
-        "buildings": (a.first_building..a.first_building + a.buildings).collect::<Vec<_>>(),
-        "frame_stride": a.stride,
-        "scene_fps": 10.0,
-        "radar": {
-            "array": "radar.npy",
-            "kind": format!("{:?}", a.radar).to_lowercase(),
-            "config": "grt-indoor",
-            "range_resolution_m": cfg.range_resolution(),
-            "max_range_m": cfg.max_range(),
-            "velocity_resolution_mps": cfg.velocity_resolution(),
-            "spectrum": { "layout": "[doppler, elevation, azimuth, range, (magnitude, phase)]",
-                          "magnitude": "linear × 1e-3", "phase": "angle mod 2π / 2π" },
-        },
-        "camera": { "width": a.width, "height": a.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
-                    "depth": "z-depth in metres, NaN = invalid (beyond max range or no return)" },
-        "smoke": { "max_beta": a.max_beta, "columns": ["ir", "beta_per_m", "mean_transmission"],
-                   "strata": { "light": "ir < 2000", "medium": "2000 <= ir < 4000", "heavy": "ir >= 4000" } },
-    });
-    std::fs::write(
-        a.out.join("meta.json"),
-        serde_json::to_string_pretty(&meta)?,
-    )?;
+    split.finish()?;
     println!(
         "wrote {n} frames of {} buildings to {}",
         a.buildings,
