@@ -9,20 +9,22 @@
 //!   Modified Hausdorff distance (m, the larger mean directed nearest-neighbour distance)
 //!   between the back-projected clouds (every second pixel per axis by default), with k-d
 //!   trees.
-//! - LPIPS through an ONNX network when one is configured ([`lpips`]); otherwise absent.
+//! - LPIPS through an ONNX network when one is configured (the `lpips` module, behind the
+//!   feature of that name); otherwise absent.
+//!
+//! The record these fill and the list of metrics are `gradeflow-eval`'s, shared with
+//! `gradeflow eval`, which reads them back.
 //!
 //! Frames a metric cannot honestly describe are flagged, never zeroed: no ground truth,
 //! predictions with missing (non-finite) pixels, constant predictions.
 
 pub mod cloud;
+#[cfg(feature = "lpips")]
 pub mod lpips;
 pub mod ssim;
 pub mod summary;
 
-use serde::{Deserialize, Serialize};
-
-/// The metrics node's inputs that are not predictions; every other input is a method.
-pub const NOT_METHODS: [&str; 3] = ["depth", "intrinsics", "smoke"];
+use gradeflow_eval::{Flag, FrameMetrics, Metric};
 
 /// `[fx, fy, cx, cy]` in pixels, the camera's `intrinsics` tensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,41 +63,6 @@ impl Default for MetricsConfig {
             cloud_stride: 2,
         }
     }
-}
-
-/// Why a frame's metrics need care. Serialised as the list of flags in a result.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Flag {
-    /// No pixel has ground truth: no metric exists.
-    NoGroundTruth,
-    /// Every prediction pixel with ground truth is missing (NaN or infinite).
-    EmptyPrediction,
-    /// Some prediction pixels with ground truth are missing; they count as `max_depth_m`.
-    MissingPixels,
-    /// The prediction has one value everywhere (its SSIM and GE say little).
-    ConstantPrediction,
-}
-
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct FrameMetrics {
-    pub valid_pixels: usize,
-    pub missing_pixels: usize,
-    #[serde(rename = "MAE")]
-    pub mae: Option<f64>,
-    #[serde(rename = "AbsRel")]
-    pub abs_rel: Option<f64>,
-    #[serde(rename = "SSIM")]
-    pub ssim: Option<f64>,
-    #[serde(rename = "LPIPS")]
-    pub lpips: Option<f64>,
-    #[serde(rename = "CD")]
-    pub chamfer: Option<f64>,
-    #[serde(rename = "MHD")]
-    pub mhd: Option<f64>,
-    #[serde(rename = "GE")]
-    pub gradient_error: Option<f64>,
-    pub flags: Vec<Flag>,
 }
 
 /// All metrics except LPIPS (see [`lpips::Lpips`]) of one `[h, w]` frame. `gt` is NaN where
@@ -149,8 +116,8 @@ pub fn evaluate(
         }
     }
     let n = m.valid_pixels as f64;
-    m.mae = Some(abs / n);
-    m.abs_rel = Some(rel / n);
+    m.values.set(Metric::Mae, Some(abs / n));
+    m.values.set(Metric::AbsRel, Some(rel / n));
 
     // Normalised depths; pixels without ground truth read as far in both images, so they
     // agree there and only border the valid region.
@@ -165,8 +132,12 @@ pub fn evaluate(
         .zip(&valid)
         .map(|(&g, &v)| if v { norm(g) } else { 1.0 })
         .collect();
-    m.ssim = ssim::masked_mean(&ssim::ssim_map(&pn, &gn, h, w), &valid, h, w);
-    m.gradient_error = gradient_error(&pn, &gn, &valid, h, w);
+    let ssim = ssim::masked_mean(&ssim::ssim_map(&pn, &gn, h, w), &valid, h, w);
+    m.values.set(Metric::Ssim, ssim);
+    m.values.set(
+        Metric::GradientError,
+        gradient_error(&pn, &gn, &valid, h, w),
+    );
 
     let pred_cloud = cloud::back_project(&filled, &valid, [h, w], config.cloud_stride, k);
     let gt_cloud = cloud::back_project(gt, &valid, [h, w], config.cloud_stride, k);
@@ -174,8 +145,8 @@ pub fn evaluate(
         return m;
     }
     let d = cloud::CloudDistances::between(&pred_cloud, &gt_cloud);
-    m.chamfer = Some(d.chamfer());
-    m.mhd = Some(d.modified_hausdorff());
+    m.values.set(Metric::Chamfer, Some(d.chamfer()));
+    m.values.set(Metric::Mhd, Some(d.modified_hausdorff()));
     m
 }
 
@@ -200,46 +171,4 @@ pub fn gradient_error(p: &[f64], g: &[f64], valid: &[bool], h: usize, w: usize) 
         }
     }
     (count > 0).then(|| sum / count as f64)
-}
-
-/// The smoke strata of the paper, from the IR particle reading.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Condition {
-    Clear,
-    Light,
-    Medium,
-    Heavy,
-}
-
-impl Condition {
-    pub const ALL: [Condition; 4] = [
-        Condition::Clear,
-        Condition::Light,
-        Condition::Medium,
-        Condition::Heavy,
-    ];
-
-    /// `ir` is the MAX30105-style reading (the camera's `smoke[0]`); clear air reads its
-    /// baseline (400 in the simulator), `clear_below` separates it from light smoke.
-    pub fn from_ir(ir: f32, clear_below: f32) -> Condition {
-        if ir < clear_below {
-            Condition::Clear
-        } else if ir < 2000.0 {
-            Condition::Light
-        } else if ir < 4000.0 {
-            Condition::Medium
-        } else {
-            Condition::Heavy
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Condition::Clear => "clear",
-            Condition::Light => "light",
-            Condition::Medium => "medium",
-            Condition::Heavy => "heavy",
-        }
-    }
 }

@@ -6,12 +6,13 @@
 //! Output `metrics`: one JSON document per frame (UTF-8 bytes): the frame's metrics per
 //! method, its condition, and the running medians of its condition.
 
+mod lpips_param;
+
 use gradeflow_core::graph::NodeSpec;
 use gradeflow_core::prelude::*;
-use gradeflow_metrics::lpips::Lpips;
-use gradeflow_metrics::summary::{Group, Summary};
-use gradeflow_metrics::{Condition, FrameMetrics, Intrinsics, MetricsConfig, evaluate};
-use gradeflow_onnx::ModelFile;
+use gradeflow_eval::{Condition, FrameRecord, Group, Metric};
+use gradeflow_metrics::summary::{GroupSummary, Summary};
+use gradeflow_metrics::{Intrinsics, MetricsConfig, evaluate};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -20,19 +21,18 @@ use std::time::{Duration, Instant};
 
 const LOG_EVERY: Duration = Duration::from_secs(5);
 
+/// What the node publishes per frame: the record `frames.jsonl` holds, and the running
+/// medians of the frame's condition.
 #[derive(Serialize)]
 struct FrameReport<'a> {
-    frame: u64,
-    condition: &'static str,
-    ir: Option<f32>,
-    beta: Option<f32>,
-    methods: &'a BTreeMap<String, FrameMetrics>,
-    running: BTreeMap<&'a str, BTreeMap<&'static str, gradeflow_metrics::summary::GroupSummary>>,
+    #[serde(flatten)]
+    record: &'a FrameRecord,
+    running: BTreeMap<&'a str, BTreeMap<&'static str, GroupSummary>>,
 }
 
 /// What the node needs from its graph entry before the first frame: the ground truth
 /// connected, at least one method, and the LPIPS network (when configured) read and checked.
-fn validate(entry: &NodeEntry) -> Result<Option<Lpips<ModelFile>>, Refusal> {
+fn validate(entry: &NodeEntry) -> Result<Option<lpips_param::Checked>, Refusal> {
     for name in ["depth", "intrinsics"] {
         if entry.upstream(name).is_none() {
             return Err(Refusal::input(name, "the ground truth must be connected"));
@@ -50,16 +50,14 @@ fn validate(entry: &NodeEntry) -> Result<Option<Lpips<ModelFile>>, Refusal> {
     if path.is_empty() {
         return Ok(None);
     }
-    Lpips::read(&entry.path_param("lpips")?)
-        .map(Some)
-        .map_err(|e| e.refusal("lpips"))
+    lpips_param::Checked::read(entry).map(Some)
 }
 
 /// The inputs that are predictions to score, named after their method.
 fn methods(spec: &NodeSpec) -> Vec<String> {
     spec.inputs
         .keys()
-        .filter(|k| !gradeflow_metrics::NOT_METHODS.contains(&k.as_str()))
+        .filter(|k| !gradeflow_eval::NOT_METHODS.contains(&k.as_str()))
         .cloned()
         .collect()
 }
@@ -122,7 +120,7 @@ fn main() -> ExitCode {
             Some(std::io::LineWriter::new(file))
         };
         let mut lpips = match lpips {
-            Some(l) => Some(l.into_runnable()?),
+            Some(l) => Some(l.into_runner()?),
             None => {
                 tracing::info!("no LPIPS network configured: LPIPS is reported as unavailable");
                 None
@@ -167,7 +165,8 @@ fn main() -> ExitCode {
                 let pred = pred.as_slice::<f32>()?;
                 let mut m = evaluate(pred, gt, [h, w], k, &config);
                 if let Some(lp) = lpips.as_mut() {
-                    m.lpips = lpips_of(lp, pred, gt, [h, w], &config)?;
+                    m.values
+                        .set(Metric::Lpips, lp.score(pred, gt, [h, w], &config)?);
                 }
                 summaries
                     .entry(method.clone())
@@ -178,19 +177,22 @@ fn main() -> ExitCode {
             let running = summaries
                 .iter()
                 .map(|(name, s)| {
-                    let groups = [Group::All, group_of(condition)]
+                    let groups = [Group::All, Group::of(condition)]
                         .into_iter()
                         .map(|g| (g.name(), s.group(g)))
                         .collect();
                     (name.as_str(), groups)
                 })
                 .collect();
-            let report = FrameReport {
+            let record = FrameRecord {
                 frame: set.frame_id(),
-                condition: condition.name(),
+                condition,
                 ir,
                 beta,
-                methods: &frame,
+                methods: frame,
+            };
+            let report = FrameReport {
+                record: &record,
                 running,
             };
             let json = serde_json::to_vec(&report).expect("metrics serialise");
@@ -206,13 +208,7 @@ fn main() -> ExitCode {
             })?;
             if let Some(f) = frames_out.as_mut() {
                 // Without the running medians: eval recomputes them from all frames.
-                let line = serde_json::json!({
-                    "frame": report.frame,
-                    "condition": report.condition,
-                    "ir": ir,
-                    "beta": beta,
-                    "methods": report.methods,
-                });
+                let line = record.to_line().expect("metrics serialise");
                 writeln!(f, "{line}").map_err(|e| Error::Param {
                     name: "frames".into(),
                     message: format!("cannot write {frames_path}: {e}"),
@@ -231,44 +227,12 @@ fn main() -> ExitCode {
     })
 }
 
-fn group_of(c: Condition) -> Group {
-    match c {
-        Condition::Clear => Group::Clear,
-        Condition::Light => Group::Light,
-        Condition::Medium => Group::Medium,
-        Condition::Heavy => Group::Heavy,
-    }
-}
-
-fn lpips_of(
-    lp: &mut Lpips,
-    pred: &[f32],
-    gt: &[f32],
-    size: [usize; 2],
-    config: &MetricsConfig,
-) -> Result<Option<f64>, gradeflow_onnx::OnnxError> {
-    if lp.size() != size {
-        return Ok(None);
-    }
-    let norm = |d: f32, g: f32| {
-        if g.is_finite() && g > 0.0 {
-            let d = if d.is_finite() { d } else { config.max_depth_m };
-            (d / config.max_depth_m).clamp(0.0, 1.0) as f64
-        } else {
-            1.0
-        }
-    };
-    let p: Vec<f64> = pred.iter().zip(gt).map(|(&p, &g)| norm(p, g)).collect();
-    let g: Vec<f64> = gt.iter().map(|&g| norm(g, g)).collect();
-    lp.distance(&p, &g).map(Some)
-}
-
 fn log_medians(summaries: &BTreeMap<String, Summary>) {
     for (name, s) in summaries {
         let all = s.group(Group::All);
-        let median = |k: &str| {
+        let median = |k: Metric| {
             all.metrics
-                .get(k)
+                .get(k.name())
                 .copied()
                 .flatten()
                 .map_or("n/a".to_string(), |q| format!("{:.3}", q.median))
@@ -277,10 +241,10 @@ fn log_medians(summaries: &BTreeMap<String, Summary>) {
             "{name}: {} frames ({} flagged), median MAE {} m, SSIM {}, CD {} m², GE {}",
             s.frames(),
             s.flagged(),
-            median("MAE"),
-            median("SSIM"),
-            median("CD"),
-            median("GE")
+            median(Metric::Mae),
+            median(Metric::Ssim),
+            median(Metric::Chamfer),
+            median(Metric::GradientError)
         );
     }
 }

@@ -1,106 +1,8 @@
 //! Running medians and interquartile ranges of each metric, per smoke condition.
 
-use crate::{Condition, FrameMetrics};
+use gradeflow_eval::{Condition, FrameMetrics, Group, Metric, Quartiles};
 use serde::Serialize;
 use std::collections::BTreeMap;
-
-pub const METRICS: [&str; 7] = ["MAE", "AbsRel", "SSIM", "LPIPS", "CD", "MHD", "GE"];
-
-fn values(m: &FrameMetrics) -> [Option<f64>; 7] {
-    [
-        m.mae,
-        m.abs_rel,
-        m.ssim,
-        m.lpips,
-        m.chamfer,
-        m.mhd,
-        m.gradient_error,
-    ]
-}
-
-/// Median with the 25th and 75th percentiles (numpy's linear interpolation).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Quartiles {
-    pub q1: f64,
-    pub median: f64,
-    pub q3: f64,
-}
-
-impl Quartiles {
-    /// `None` for no values.
-    pub fn of(values: &[f64]) -> Option<Quartiles> {
-        let mut v = values.to_vec();
-        v.sort_by(f64::total_cmp);
-        Quartiles::of_sorted(&v)
-    }
-
-    /// [`of`](Self::of) for values already in ascending order (`f64::total_cmp`).
-    pub fn of_sorted(v: &[f64]) -> Option<Quartiles> {
-        if v.is_empty() {
-            return None;
-        }
-        let q = |p: f64| {
-            let x = p * (v.len() - 1) as f64;
-            let (i, f) = (x.floor() as usize, x.fract());
-            if i + 1 < v.len() {
-                v[i] + f * (v[i + 1] - v[i])
-            } else {
-                v[i]
-            }
-        };
-        Some(Quartiles {
-            q1: q(0.25),
-            median: q(0.5),
-            q3: q(0.75),
-        })
-    }
-}
-
-/// A group of frames a table reports: one stratum, smoke (medium and heavy, IR ≥ 2000, as
-/// the paper's Table 2), or all frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Group {
-    All,
-    Clear,
-    Smoke,
-    Light,
-    Medium,
-    Heavy,
-}
-
-impl Group {
-    pub const ALL: [Group; 6] = [
-        Group::All,
-        Group::Clear,
-        Group::Smoke,
-        Group::Light,
-        Group::Medium,
-        Group::Heavy,
-    ];
-
-    pub fn contains(self, c: Condition) -> bool {
-        match self {
-            Group::All => true,
-            Group::Clear => c == Condition::Clear,
-            Group::Smoke => matches!(c, Condition::Medium | Condition::Heavy),
-            Group::Light => c == Condition::Light,
-            Group::Medium => c == Condition::Medium,
-            Group::Heavy => c == Condition::Heavy,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Group::All => "all",
-            Group::Clear => "clear",
-            Group::Smoke => "smoke",
-            Group::Light => "light",
-            Group::Medium => "medium",
-            Group::Heavy => "heavy",
-        }
-    }
-}
 
 /// Every frame's metrics, kept sorted per group and metric: the node reports running
 /// quartiles on every frame, and a sort of the whole history per frame would grow with the
@@ -116,13 +18,14 @@ pub struct Summary {
 #[derive(Debug, Clone, Default)]
 struct SortedGroup {
     frames: usize,
-    /// Per metric of [`METRICS`], its values in ascending order (`f64::total_cmp`).
-    values: [Vec<f64>; 7],
+    /// Per metric, its values in ascending order (`f64::total_cmp`).
+    values: BTreeMap<Metric, Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupSummary {
     pub frames: usize,
+    /// By metric name (the report's keys), every metric, `None` where it has no values.
     pub metrics: BTreeMap<&'static str, Option<Quartiles>>,
 }
 
@@ -131,16 +34,14 @@ impl Summary {
         if !m.flags.is_empty() {
             self.flagged += 1;
         }
-        let row = values(m);
         for (group, sorted) in Group::ALL.iter().zip(&mut self.groups) {
             if !group.contains(condition) {
                 continue;
             }
             sorted.frames += 1;
-            for (v, x) in sorted.values.iter_mut().zip(row) {
-                if let Some(x) = x {
-                    v.insert(v.partition_point(|y| y.total_cmp(&x).is_le()), x);
-                }
+            for (k, x) in m.values.iter() {
+                let v = sorted.values.entry(k).or_default();
+                v.insert(v.partition_point(|y| y.total_cmp(&x).is_le()), x);
             }
         }
     }
@@ -166,10 +67,12 @@ impl Summary {
         let sorted = self.group_values(g);
         GroupSummary {
             frames: sorted.frames,
-            metrics: METRICS
-                .iter()
-                .zip(&sorted.values)
-                .map(|(name, v)| (*name, Quartiles::of_sorted(v)))
+            metrics: Metric::ALL
+                .into_iter()
+                .map(|k| {
+                    let v = sorted.values.get(&k).map_or(&[][..], Vec::as_slice);
+                    (k.name(), Quartiles::of_sorted(v))
+                })
                 .collect(),
         }
     }
@@ -187,19 +90,12 @@ impl Summary {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn quartiles_interpolate_like_numpy() {
-        // numpy.percentile([1, 2, 3, 4], [25, 50, 75]) = [1.75, 2.5, 3.25]
-        let q = Quartiles::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
-        assert_eq!((q.q1, q.median, q.q3), (1.75, 2.5, 3.25));
-        assert!(Quartiles::of(&[]).is_none());
-    }
+    use gradeflow_eval::MetricValues;
 
     #[test]
     fn running_quartiles_equal_those_of_all_values_of_the_group() {
         let mut summary = Summary::default();
-        let mut seen: Vec<(Condition, [Option<f64>; 7])> = vec![];
+        let mut seen: Vec<(Condition, MetricValues)> = vec![];
         // A fixed pseudo-random sequence with repeated values, one metric missing at times.
         let mut x: u64 = 12345;
         for i in 0..500 {
@@ -208,24 +104,23 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             let condition = Condition::ALL[(x >> 60) as usize % 4];
             let v = ((x >> 40) % 97) as f64 / 10.0;
-            let m = FrameMetrics {
-                mae: Some(v),
-                ssim: Some(1.0 - v / 10.0),
-                chamfer: (i % 3 != 0).then_some(v * v),
-                ..FrameMetrics::default()
-            };
+            let mut m = FrameMetrics::default();
+            m.values.set(Metric::Mae, Some(v));
+            m.values.set(Metric::Ssim, Some(1.0 - v / 10.0));
+            m.values.set(Metric::Chamfer, (i % 3 != 0).then_some(v * v));
             summary.add(condition, &m);
-            seen.push((condition, values(&m)));
+            seen.push((condition, m.values));
         }
         for g in Group::ALL {
             let rows: Vec<_> = seen.iter().filter(|(c, _)| g.contains(*c)).collect();
             let got = summary.group(g);
             assert_eq!(got.frames, rows.len(), "{g:?}");
-            for (k, name) in METRICS.iter().enumerate() {
-                let v: Vec<f64> = rows.iter().filter_map(|(_, r)| r[k]).collect();
-                assert_eq!(got.metrics[name], Quartiles::of(&v), "{g:?} {name}");
+            for k in Metric::ALL {
+                let v: Vec<f64> = rows.iter().filter_map(|(_, r)| r.get(k)).collect();
+                assert_eq!(got.metrics[k.name()], Quartiles::of(&v), "{g:?} {k}");
             }
         }
+        assert_eq!(summary.group(Group::All).metrics["LPIPS"], None);
         assert_eq!(summary.frames(), 500);
     }
 }

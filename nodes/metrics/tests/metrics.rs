@@ -1,9 +1,10 @@
 //! The metrics against independent references: SSIM against scikit-image's golden vectors,
 //! Chamfer and Modified Hausdorff against brute force, and the flags on bad predictions.
 
+use gradeflow_eval::{Flag, Metric};
 use gradeflow_metrics::cloud::CloudDistances;
 use gradeflow_metrics::ssim::{masked_mean, ssim_map};
-use gradeflow_metrics::{Flag, Intrinsics, MetricsConfig, evaluate};
+use gradeflow_metrics::{Intrinsics, MetricsConfig, evaluate};
 use rand::{Rng, SeedableRng};
 use serde::Deserialize;
 
@@ -134,13 +135,13 @@ fn a_perfect_prediction_scores_perfectly_on_valid_pixels_only() {
     let m = evaluate(&pred, &gt, [H, W], K, &MetricsConfig::default());
     assert_eq!(m.valid_pixels, (H - 4) * W);
     assert!(m.flags.is_empty(), "{:?}", m.flags);
-    assert_eq!(m.mae, Some(0.0));
-    assert_eq!(m.abs_rel, Some(0.0));
-    assert_eq!(m.chamfer, Some(0.0));
-    assert_eq!(m.mhd, Some(0.0));
-    assert_eq!(m.gradient_error, Some(0.0));
-    assert!((m.ssim.unwrap() - 1.0).abs() < 1e-12);
-    assert_eq!(m.lpips, None, "LPIPS is never made up");
+    assert_eq!(m.values.get(Metric::Mae), Some(0.0));
+    assert_eq!(m.values.get(Metric::AbsRel), Some(0.0));
+    assert_eq!(m.values.get(Metric::Chamfer), Some(0.0));
+    assert_eq!(m.values.get(Metric::Mhd), Some(0.0));
+    assert_eq!(m.values.get(Metric::GradientError), Some(0.0));
+    assert!((m.values.get(Metric::Ssim).unwrap() - 1.0).abs() < 1e-12);
+    assert_eq!(m.values.get(Metric::Lpips), None, "LPIPS is never made up");
 }
 
 #[test]
@@ -148,12 +149,14 @@ fn an_offset_is_measured_in_metres() {
     let gt = scene();
     let pred: Vec<f32> = gt.iter().map(|g| g + 0.5).collect();
     let m = evaluate(&pred, &gt, [H, W], K, &MetricsConfig::default());
-    assert!((m.mae.unwrap() - 0.5).abs() < 1e-6);
+    assert!((m.values.get(Metric::Mae).unwrap() - 0.5).abs() < 1e-6);
     assert!(
-        m.gradient_error.unwrap() < 1e-6,
+        m.values.get(Metric::GradientError).unwrap() < 1e-6,
         "a constant offset keeps the gradients"
     );
-    assert!(m.chamfer.unwrap() > 0.0 && m.ssim.unwrap() < 1.0);
+    assert!(
+        m.values.get(Metric::Chamfer).unwrap() > 0.0 && m.values.get(Metric::Ssim).unwrap() < 1.0
+    );
 }
 
 #[test]
@@ -165,7 +168,7 @@ fn empty_nan_and_constant_predictions_are_flagged_not_zeroed() {
     assert_eq!(m.flags, [Flag::EmptyPrediction]);
     assert_eq!(m.missing_pixels, m.valid_pixels);
     assert!(
-        m.mae.unwrap() > 1.0,
+        m.values.get(Metric::Mae).unwrap() > 1.0,
         "missing pixels count as the far limit, never as zero error"
     );
 
@@ -178,12 +181,22 @@ fn empty_nan_and_constant_predictions_are_flagged_not_zeroed() {
     let constant = vec![4.0; H * W];
     let m = evaluate(&constant, &gt, [H, W], K, &config);
     assert_eq!(m.flags, [Flag::ConstantPrediction]);
-    assert!(m.ssim.unwrap().is_finite() && m.gradient_error.unwrap() > 0.0);
+    assert!(
+        m.values.get(Metric::Ssim).unwrap().is_finite()
+            && m.values.get(Metric::GradientError).unwrap() > 0.0
+    );
 
     let no_truth = vec![f32::NAN; H * W];
     let m = evaluate(&gt, &no_truth, [H, W], K, &config);
     assert_eq!(m.flags, [Flag::NoGroundTruth]);
-    assert_eq!((m.mae, m.ssim, m.chamfer), (None, None, None));
+    assert_eq!(
+        (
+            m.values.get(Metric::Mae),
+            m.values.get(Metric::Ssim),
+            m.values.get(Metric::Chamfer)
+        ),
+        (None, None, None)
+    );
 }
 
 #[derive(Deserialize)]
@@ -198,6 +211,7 @@ struct LpipsCase {
     lpips: f64,
 }
 
+#[cfg(feature = "lpips")]
 #[test]
 fn lpips_plumbing_matches_the_lpips_package_on_a_small_fixed_network() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden");

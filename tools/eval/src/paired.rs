@@ -1,0 +1,208 @@
+//! `--paired A:B`: two methods compared frame by frame (same frames, same conditions), which
+//! a table of per-method medians over different frames cannot do.
+
+use crate::bootstrap::{self, RESAMPLES};
+use crate::table::{Table, markdown_header};
+use crate::{EvalError, Group, Metric, Results};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// Indices in `methods` of the two methods of `A:B`.
+pub fn pair_of(methods: &[String], spec: &str) -> Result<(usize, usize), EvalError> {
+    let index = |name: &str| {
+        methods
+            .iter()
+            .position(|m| m == name)
+            .ok_or_else(|| EvalError::UnknownMethod {
+                spec: spec.to_string(),
+                name: name.to_string(),
+                methods: methods.to_vec(),
+            })
+    };
+    match spec.split_once(':') {
+        Some((a, b)) if a != b => Ok((index(a)?, index(b)?)),
+        _ => Err(EvalError::BadPair {
+            spec: spec.to_string(),
+        }),
+    }
+}
+
+/// One row per pair and group: frames, the ratio of A's mean to B's per metric with its
+/// 95 % bootstrap interval, and the frames on which A's MAE is higher than B's.
+pub fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> Table {
+    let mut csv = String::from("a,b,condition,frames,a_mae_higher");
+    for k in Metric::ALL {
+        let _ = write!(csv, ",{k}_ratio,{k}_lo,{k}_hi");
+    }
+    csv.push('\n');
+    let mut md = String::from(
+        "A/B: A's mean over the frames divided by B's, on the same frames; 95 % bootstrap interval (2,000 resamples of frames) in brackets. `MAE higher`: frames on which A's MAE exceeds B's.\n\n",
+    );
+    markdown_header(&mut md, &["A / B", "condition", "frames", "MAE higher"]);
+    for &(a, b) in pairs {
+        let (na, nb) = (&r.methods[a], &r.methods[b]);
+        // Rows by frame id: pairing goes by frame, whatever order the rows came in.
+        let of = |m: usize| -> BTreeMap<u64, usize> {
+            (0..r.rows.len())
+                .filter(|&i| r.rows[i].method == m)
+                .map(|i| (r.rows[i].frame, i))
+                .collect()
+        };
+        let (rows_a, rows_b) = (of(a), of(b));
+        for g in Group::ALL {
+            let both: Vec<(usize, usize)> = rows_a
+                .iter()
+                .filter(|&(_, &i)| g.contains(r.rows[i].condition))
+                .filter_map(|(f, &i)| rows_b.get(f).map(|&j| (i, j)))
+                .collect();
+            if both.is_empty() {
+                continue;
+            }
+            let value = |i: usize, k: Metric| r.rows[i].values.get(k);
+            let higher = both
+                .iter()
+                .filter(|&&(i, j)| {
+                    matches!((value(i, Metric::Mae), value(j, Metric::Mae)), (Some(x), Some(y)) if x > y)
+                })
+                .count();
+            let (cells_csv, cells_md): (Vec<String>, Vec<String>) = Metric::ALL
+                .into_iter()
+                .map(|k| {
+                    let values: Vec<(f64, f64)> = both
+                        .iter()
+                        .filter_map(|&(i, j)| Some((value(i, k)?, value(j, k)?)))
+                        .collect();
+                    match bootstrap::ratio_of_means(&values, RESAMPLES, bootstrap::SEED) {
+                        Some(c) => (
+                            format!("{:.4},{:.4},{:.4}", c.point, c.lo, c.hi),
+                            format!("{:.3} [{:.3}–{:.3}]", c.point, c.lo, c.hi),
+                        ),
+                        None => ("n/a,n/a,n/a".to_string(), "n/a".to_string()),
+                    }
+                })
+                .unzip();
+            let _ = writeln!(
+                csv,
+                "{na},{nb},{},{},{higher},{}",
+                g.name(),
+                both.len(),
+                cells_csv.join(",")
+            );
+            let _ = writeln!(
+                md,
+                "| {na} / {nb} | {} | {} | {higher} | {} |",
+                g.name(),
+                both.len(),
+                cells_md.join(" | ")
+            );
+        }
+    }
+    Table { csv, markdown: md }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::results::Row;
+    use crate::{Condition, MetricValues};
+
+    fn mae(v: f64) -> MetricValues {
+        let mut values = MetricValues::default();
+        values.set(Metric::Mae, Some(v));
+        values
+    }
+
+    /// Two methods over frames 0..n; B's MAE is `b(f)` and A's `factor × b(f)`.
+    fn two_methods(n: u64, factor: f64, condition: Condition) -> Results {
+        let mut r = Results {
+            methods: vec!["a".into(), "b".into()],
+            ..Results::default()
+        };
+        // B's rows come in reverse frame order: pairing must go by frame id, not by position.
+        for (m, frames) in [(0, (0..n).collect::<Vec<_>>()), (1, (0..n).rev().collect())] {
+            for f in frames {
+                let b = 0.2 + f as f64 * 0.01;
+                r.rows.push(Row {
+                    method: m,
+                    frame: f,
+                    condition,
+                    beta: 0.1,
+                    values: mae(if m == 0 { factor * b } else { b }),
+                });
+            }
+        }
+        r
+    }
+
+    #[test]
+    fn paired_ratios_go_frame_by_frame() {
+        let r = two_methods(50, 1.1, Condition::Heavy);
+        let t = paired_tables(&r, &[pair_of(&r.methods, "a:b").unwrap()]);
+        let heavy = t.csv.lines().find(|l| l.starts_with("a,b,heavy,")).unwrap();
+        assert!(
+            heavy.starts_with("a,b,heavy,50,50,1.1000,1.1000,1.1000,n/a"),
+            "{heavy}"
+        );
+        assert!(!t.csv.contains(",clear,"), "no clear frames: {}", t.csv);
+        assert!(
+            t.markdown
+                .contains("| a / b | smoke | 50 | 50 | 1.100 [1.100–1.100] |"),
+            "{}",
+            t.markdown
+        );
+    }
+
+    #[test]
+    fn frames_only_one_method_scored_are_left_out() {
+        let mut r = two_methods(10, 2.0, Condition::Clear);
+        // B misses frame 3; A's outlier there must not reach the ratio.
+        r.rows.retain(|row| !(row.method == 1 && row.frame == 3));
+        r.rows
+            .iter_mut()
+            .find(|row| row.method == 0 && row.frame == 3)
+            .unwrap()
+            .values = mae(1000.0);
+        let t = paired_tables(&r, &[(0, 1)]);
+        let all = t.csv.lines().find(|l| l.starts_with("a,b,all,")).unwrap();
+        assert!(
+            all.starts_with("a,b,all,9,9,2.0000,2.0000,2.0000,"),
+            "{all}"
+        );
+    }
+
+    #[test]
+    fn paired_interval_covers_noise_and_names_unknown_methods() {
+        let mut r = two_methods(200, 1.0, Condition::Medium);
+        // A is ±10 % of B, alternating: the ratio is near 1 and its interval straddles it.
+        for (i, row) in r
+            .rows
+            .iter_mut()
+            .enumerate()
+            .filter(|(_, row)| row.method == 0)
+        {
+            let v = row.values.get(Metric::Mae).unwrap();
+            row.values = mae(if i % 2 == 0 { v * 1.1 } else { v * 0.9 });
+        }
+        let t = paired_tables(&r, &[(0, 1)]);
+        let cells: Vec<f64> = t
+            .csv
+            .lines()
+            .find(|l| l.starts_with("a,b,medium,"))
+            .unwrap()
+            .split(',')
+            .skip(5)
+            .take(3)
+            .map(|c| c.parse().unwrap())
+            .collect();
+        assert!(
+            cells[1] < 1.0 && cells[2] > 1.0 && cells[2] - cells[1] < 0.1,
+            "{cells:?}"
+        );
+        let e = pair_of(&r.methods, "a:grade").unwrap_err().to_string();
+        assert!(
+            e.contains("no method `grade` (the graph scores a, b)"),
+            "{e}"
+        );
+        assert!(pair_of(&r.methods, "a").is_err() && pair_of(&r.methods, "a:a").is_err());
+    }
+}

@@ -1,0 +1,143 @@
+//! The per-method table: one row per method and group of frames, the median of every metric
+//! (CSV), and the same with interquartile ranges (Markdown).
+
+use crate::{Group, Metric, Quartiles, Results};
+use std::fmt::Write as _;
+
+/// One table in both of its forms.
+pub struct Table {
+    /// Plain numbers, for scripts.
+    pub csv: String,
+    /// The same rows for reading, with intervals.
+    pub markdown: String,
+}
+
+/// Decimals that show `x` to `significant` digits (at least 3 decimals, so that metrics of
+/// one column line up; GE is ~0.004, where 3 decimals would leave one digit).
+pub fn decimals(x: f64, significant: i32) -> usize {
+    if x == 0.0 || !x.is_finite() {
+        return 3;
+    }
+    let leading = x.abs().log10().floor() as i32;
+    (significant - 1 - leading).clamp(3, 9) as usize
+}
+
+/// The metric names joined by `sep`, the numeric columns every table ends with.
+pub(crate) fn metric_columns(sep: &str) -> String {
+    Metric::ALL.map(Metric::name).join(sep)
+}
+
+/// A Markdown table's header: two text columns, then numbers (the given ones, then the
+/// metrics).
+pub(crate) fn markdown_header(md: &mut String, columns: &[&str]) {
+    let _ = writeln!(
+        md,
+        "| {} | {} |",
+        columns.join(" | "),
+        metric_columns(" | ")
+    );
+    let numbers = columns.len() - 2 + Metric::ALL.len();
+    let _ = writeln!(md, "|---|---|{}", "---:|".repeat(numbers));
+}
+
+/// One row per method and group with frames: medians (CSV), medians with IQRs (Markdown).
+pub fn medians(r: &Results) -> Table {
+    let mut csv = format!("method,condition,frames,{}\n", metric_columns(","));
+    let mut md = String::from(
+        "Median per frame, interquartile range in brackets; n/a: not computed (no LPIPS network configured).\n\n",
+    );
+    markdown_header(&mut md, &["method", "condition", "frames"]);
+    for (m, name) in r.methods.iter().enumerate() {
+        for g in Group::ALL {
+            let frames = r
+                .rows
+                .iter()
+                .filter(|row| row.method == m && g.contains(row.condition))
+                .count();
+            if frames == 0 {
+                continue;
+            }
+            let (cells_csv, cells_md): (Vec<String>, Vec<String>) = Metric::ALL
+                .into_iter()
+                .map(|k| {
+                    let values = r.values(m, k, |row| g.contains(row.condition));
+                    match Quartiles::of(&values) {
+                        Some(q) => {
+                            let d = decimals(q.median, 3);
+                            (
+                                format!("{:.*}", decimals(q.median, 4).max(4), q.median),
+                                format!("{:.d$} [{:.d$}–{:.d$}]", q.median, q.q1, q.q3),
+                            )
+                        }
+                        None => ("n/a".into(), "n/a".into()),
+                    }
+                })
+                .unzip();
+            let _ = writeln!(csv, "{name},{},{frames},{}", g.name(), cells_csv.join(","));
+            let _ = writeln!(
+                md,
+                "| {name} | {} | {frames} | {} |",
+                g.name(),
+                cells_md.join(" | ")
+            );
+        }
+    }
+    Table { csv, markdown: md }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::results::Row;
+    use crate::{Condition, MetricValues};
+
+    #[test]
+    fn small_metrics_keep_their_significant_digits() {
+        assert_eq!(format!("{:.*}", decimals(0.003372, 3), 0.003372), "0.00337");
+        assert_eq!(format!("{:.*}", decimals(0.5884, 3), 0.5884), "0.588");
+        assert_eq!(format!("{:.*}", decimals(22.2867, 3), 22.2867), "22.287");
+        assert_eq!(decimals(0.0, 3), 3);
+    }
+
+    #[test]
+    fn rows_per_group_with_medians_iqrs_and_n_a() {
+        let mut r = Results {
+            methods: vec!["m".into()],
+            ..Results::default()
+        };
+        for (frame, (condition, mae)) in [
+            (Condition::Clear, 1.0),
+            (Condition::Heavy, 2.0),
+            (Condition::Heavy, 4.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut values = MetricValues::default();
+            values.set(Metric::Mae, Some(mae));
+            r.rows.push(Row {
+                method: 0,
+                frame: frame as u64,
+                condition,
+                beta: 0.0,
+                values,
+            });
+        }
+        let t = medians(&r);
+        let lines: Vec<&str> = t.csv.lines().collect();
+        assert_eq!(
+            lines[0],
+            "method,condition,frames,MAE,AbsRel,SSIM,LPIPS,CD,MHD,GE"
+        );
+        assert_eq!(lines[1], "m,all,3,2.0000,n/a,n/a,n/a,n/a,n/a,n/a");
+        assert_eq!(lines[2], "m,clear,1,1.0000,n/a,n/a,n/a,n/a,n/a,n/a");
+        assert_eq!(lines[3], "m,smoke,2,3.0000,n/a,n/a,n/a,n/a,n/a,n/a");
+        assert_eq!(lines.len(), 5, "no light or medium rows: {}", t.csv);
+        assert!(
+            t.markdown
+                .contains("| m | heavy | 2 | 3.000 [2.500–3.500] | n/a |"),
+            "{}",
+            t.markdown
+        );
+    }
+}
