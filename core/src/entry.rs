@@ -11,6 +11,7 @@ use crate::contract::{Contract, Part, Refusal, Validation, compare_parts};
 use crate::error::{Error, Result};
 use crate::graph::{Graph, NodeSpec, OutputSpec, exec, split_port};
 use crate::node::{NodeContext, run_node};
+use crate::shape::{Symbolic, fit};
 use serde::de::DeserializeOwned;
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -145,21 +146,14 @@ impl<'g> NodeEntry<'g> {
     }
 }
 
-/// Payload shape check shared by inputs and outputs.
+/// Refuse a declared port unless it promises exactly the model's shape `want`.
 fn expect_shape(spec: &OutputSpec, want: &[usize]) -> Result<(), String> {
-    let fits = spec.shape.len() == want.len()
-        && spec
-            .shape
-            .iter()
-            .zip(want)
-            .all(|(d, &w)| matches!(d, crate::graph::Dim::Fixed(v) if *v as usize == w));
-    if fits {
-        return Ok(());
-    }
-    Err(format!(
-        "declared {} in the graph; the model takes {want:?}",
-        crate::graph::spec::shape_to_string(&spec.shape)
-    ))
+    fit(want, &spec.shape, None, Symbolic::Refused).map_err(|_| {
+        format!(
+            "declared {} in the graph; the model takes {want:?}",
+            crate::graph::spec::shape_to_string(&spec.shape)
+        )
+    })
 }
 
 /// A refusal at start stops the node as a configuration error of the key it names.

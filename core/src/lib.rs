@@ -5,6 +5,8 @@
 //! - [`contract`]: what a node accepts and produces.
 //! - [`transport`]: iceoryx2 services derived from the graph.
 //! - [`node`]: the SDK node authors write against.
+//! - [`testing`]: a node's body run inside a test process, fed frames, outputs captured.
+//! - [`shape`]: fitting a shape against a declared one, the rule of every shape check.
 //! - [`entry`]: a node's graph entry read without starting it, and its validation hook.
 //! - [`supervisor`]: starts, watches and restarts node processes.
 //! - [`counters`]: exact per-port frame accounting that survives a node's death.
@@ -18,9 +20,11 @@ pub mod error;
 pub mod graph;
 pub mod logging;
 pub mod node;
+pub mod shape;
 pub mod stats;
 pub mod supervisor;
 pub mod tensor;
+pub mod testing;
 pub mod transport;
 pub mod wire;
 

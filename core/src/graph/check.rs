@@ -10,6 +10,7 @@ pub use super::exec::resolve_exec;
 use super::spec::{DTypeSet, Dim, NodeSpec, OutputSpec, shape_to_string};
 use super::{Diagnostics, Graph, split_port};
 use crate::contract::{Contract, ParamKind};
+use crate::shape::{Symbolic, fit};
 use crate::tensor::{DType, MAX_PAYLOAD_BYTES, MAX_RANK};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -393,38 +394,15 @@ pub fn port_accepts(
         ));
     }
     if let Some(want) = shape {
-        unify(want, &out.shape, bindings).map_err(|why| {
+        // Symbols bind on first use; a producer's symbol may fit a fixed extent, and the
+        // frames are checked again at run time.
+        fit(want, &out.shape, Some(bindings), Symbolic::MayFit).map_err(|why| {
             format!(
                 "shape mismatch: expects {}, producer outputs {} ({why})",
                 shape_to_string(want),
                 shape_to_string(&out.shape)
             )
         })?;
-    }
-    Ok(())
-}
-
-/// Unify an expected shape with an actual one; symbols bind on first use.
-fn unify(want: &[Dim], got: &[Dim], bindings: &mut HashMap<String, Dim>) -> Result<(), String> {
-    if want.len() != got.len() {
-        return Err(format!("rank {} vs {}", want.len(), got.len()));
-    }
-    for (i, (w, g)) in want.iter().zip(got).enumerate() {
-        let w = match w {
-            Dim::Symbol(s) => match bindings.get(s) {
-                Some(bound) => bound.clone(),
-                None => {
-                    bindings.insert(s.clone(), g.clone());
-                    continue;
-                }
-            },
-            fixed => fixed.clone(),
-        };
-        if let (Dim::Fixed(a), Dim::Fixed(b)) = (&w, g)
-            && a != b
-        {
-            return Err(format!("dim {i}: {a} vs {b}"));
-        }
     }
     Ok(())
 }
