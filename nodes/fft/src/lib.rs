@@ -11,6 +11,8 @@
 //! - [`Processor`]: range and Doppler FFTs, the MIMO virtual array, the angle FFTs; built
 //!   once per frame shape, then allocation-free per frame.
 //! - [`Representation`]: the real `[.., 2]` tensor (magnitude, phase) the node publishes.
+//! - [`contract`] and [`run`]: the `gradeflow-fft` node itself, which `main` runs and
+//!   `tests/in_process.rs` feeds frames in this process.
 
 #![warn(missing_docs)]
 
@@ -18,12 +20,14 @@
 mod avx2;
 mod error;
 mod iq;
+mod node;
 mod processor;
 mod representation;
 mod window;
 
 pub use error::FftError;
 pub use iq::{iq_from_iiqq, iq_from_iiqq_into};
+pub use node::{contract, run};
 pub use processor::{Axis, AxisOptions, Config, Processor, RX, TX};
 pub use representation::{Magnitude, Representation};
 
