@@ -1,32 +1,5 @@
-//! `gradeflow-tick`: a clock source. Publishes the frame counter as a `u64[1]` tensor at
-//! `rate_hz`, so graphs can be driven without sensors.
+//! `gradeflow-tick`: see the library.
 
-use gradeflow_core::prelude::*;
-use std::process::ExitCode;
-
-fn main() -> ExitCode {
-    let contract = Contract::new(
-        "gradeflow-tick",
-        "publishes the frame counter at a fixed rate",
-    )
-    .param(
-        ParamContract::float("rate_hz")
-            .default(10.0)
-            .min(0.0)
-            .help("ticks per second"),
-    )
-    .output(
-        PortContract::new("tick")
-            .dtype(DType::U64)
-            .shape(vec![Dim::Fixed(1)]),
-    );
-    run_node(contract, |ctx| {
-        let rate: f64 = ctx.param("rate_hz")?;
-        let out = ctx.output("tick")?;
-        let mut pacer = ctx.pacer(rate);
-        while let Some(meta) = ctx.next_frame(&mut pacer) {
-            out.publish_slice(meta, &[1], &[meta.frame_id])?;
-        }
-        Ok(())
-    })
+fn main() -> std::process::ExitCode {
+    gradeflow_core::node::run_node(gradeflow_tick::contract(), gradeflow_tick::run)
 }
