@@ -11,6 +11,7 @@ use crate::contract::{Contract, Part, Refusal, Validation, compare_parts};
 use crate::error::{Error, Result};
 use crate::graph::{Graph, NodeSpec, OutputSpec, exec, split_port};
 use crate::node::{NodeContext, run_node};
+use crate::shape::{Symbolic, fit};
 use serde::de::DeserializeOwned;
 use std::cell::RefCell;
 use std::process::ExitCode;
@@ -49,9 +50,7 @@ impl<'g> NodeEntry<'g> {
             message,
         };
         if let Some(v) = self.spec.params.get(name) {
-            return v
-                .get_ref()
-                .clone()
+            return toml::Value::clone(v)
                 .try_into()
                 .map_err(|e: toml::de::Error| err(e.message().to_string()));
         }
@@ -67,9 +66,9 @@ impl<'g> NodeEntry<'g> {
 
     /// The declared output that input `name` is connected to (`None` when unconnected).
     pub fn upstream(&self, name: &str) -> Option<&'g OutputSpec> {
-        let input = self.spec.inputs.get(name)?.get_ref();
+        let input = self.spec.inputs.get(name)?;
         let from = input.0.from.as_ref()?;
-        let (node, output) = split_port(from.get_ref())?;
+        let (node, output) = split_port(from)?;
         self.graph.output(node, output)
     }
 
@@ -89,7 +88,7 @@ impl<'g> NodeEntry<'g> {
             .outputs
             .get(name)
             .ok_or_else(|| Refusal::output(name, "not declared in the graph"))?;
-        expect_shape(spec.get_ref(), want).map_err(|m| Refusal::output(name, m))
+        expect_shape(spec, want).map_err(|m| Refusal::output(name, m))
     }
 
     /// Declare that input `name` is several tensors packed into one, which the node splits
@@ -110,8 +109,8 @@ impl<'g> NodeEntry<'g> {
         let inputs = self.packing.borrow().inputs.clone();
         for (input, want) in &inputs {
             let Some((node, output)) = self.spec.inputs.get(input).and_then(|i| {
-                let from = i.get_ref().0.from.as_ref()?;
-                split_port(from.get_ref())
+                let from = i.0.from.as_ref()?;
+                split_port(from)
             }) else {
                 continue;
             };
@@ -119,7 +118,7 @@ impl<'g> NodeEntry<'g> {
                 continue;
             };
             let ask = || -> Result<Option<Validation>, String> {
-                let exe = exec::resolve_exec(self.graph, producer.exec.get_ref())?;
+                let exe = exec::resolve_exec(self.graph, &producer.exec)?;
                 // Only a node that validates understands `--validate`; any other would
                 // take the flag for a node argument and start.
                 if !exec::query_contract(&exe)?.validates {
@@ -139,21 +138,14 @@ impl<'g> NodeEntry<'g> {
     }
 }
 
-/// Payload shape check shared by inputs and outputs.
+/// Refuse a declared port unless it promises exactly the model's shape `want`.
 fn expect_shape(spec: &OutputSpec, want: &[usize]) -> Result<(), String> {
-    let fits = spec.shape.len() == want.len()
-        && spec
-            .shape
-            .iter()
-            .zip(want)
-            .all(|(d, &w)| matches!(d, crate::graph::Dim::Fixed(v) if *v as usize == w));
-    if fits {
-        return Ok(());
-    }
-    Err(format!(
-        "declared {} in the graph; the model takes {want:?}",
-        crate::graph::spec::shape_to_string(&spec.shape)
-    ))
+    fit(want, &spec.shape, None, Symbolic::Refused).map_err(|_| {
+        format!(
+            "declared {} in the graph; the model takes {want:?}",
+            crate::graph::spec::shape_to_string(&spec.shape)
+        )
+    })
 }
 
 /// A refusal at start stops the node as a configuration error of the key it names.

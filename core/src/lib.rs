@@ -6,6 +6,8 @@
 //! - [`transport`]: iceoryx2 services derived from the graph.
 //! - [`node`]: the SDK node authors write against.
 //! - [`params`]: a node's param struct, from which its contract's params are derived.
+//! - [`testing`]: a node's body run inside a test process, fed frames, outputs captured.
+//! - [`shape`]: fitting a shape against a declared one, the rule of every shape check.
 //! - [`entry`]: a node's graph entry read without starting it, and its validation hook.
 //! - [`supervisor`]: starts, watches and restarts node processes.
 //! - [`counters`]: exact per-port frame accounting that survives a node's death.
@@ -20,9 +22,11 @@ pub mod graph;
 pub mod logging;
 pub mod node;
 pub mod params;
+pub mod shape;
 pub mod stats;
 pub mod supervisor;
 pub mod tensor;
+pub mod testing;
 pub mod transport;
 pub mod wire;
 
