@@ -8,6 +8,18 @@ use ema::Ema;
 use gradeflow_core::prelude::*;
 use std::process::ExitCode;
 
+/// The node's params, declared once: the contract's entries (name, kind, default, range,
+/// help from the doc comment) come from the fields, and `ctx.params()` reads them.
+#[derive(Params)]
+struct EmaParams {
+    /// weight of the newest frame, in (0, 1]; 1 passes frames through
+    #[param(default = 0.3, above = 0.0, max = 1.0)]
+    alpha: f32,
+    /// frames a pixel without a return keeps its estimate before it is NaN
+    #[param(default = 5, min = 0)]
+    hold_frames: u32,
+}
+
 fn main() -> ExitCode {
     // The contract is what `depth-ema --contract` prints and what `gradeflow check` checks
     // the graph entry against: ports, dtypes, shapes and params with their ranges.
@@ -15,19 +27,7 @@ fn main() -> ExitCode {
         "depth-ema",
         "temporal moving average of an f32 depth image; NaN pixels hold their last estimate",
     )
-    .param(
-        ParamContract::float("alpha")
-            .default(0.3)
-            .above(0.0)
-            .max(1.0)
-            .help("weight of the newest frame, in (0, 1]; 1 passes frames through"),
-    )
-    .param(
-        ParamContract::int("hold_frames")
-            .default(5)
-            .range(0.0, f64::from(u32::MAX))
-            .help("frames a pixel without a return keeps its estimate before it is NaN"),
-    )
+    .params::<EmaParams>()
     .input(
         PortContract::new("depth")
             .dtype(DType::F32)
@@ -39,8 +39,7 @@ fn main() -> ExitCode {
     // environment), checks the graph entry against the contract, runs the body, sends
     // end of stream when it returns Ok, and turns an error into the exit status.
     run_node(contract, |ctx| {
-        let alpha: f32 = ctx.param("alpha")?;
-        let hold_frames: u32 = ctx.param("hold_frames")?;
+        let EmaParams { alpha, hold_frames } = ctx.params()?;
         let out = ctx.output("smoothed")?;
         let mut filter: Option<Ema> = None;
         let mut inputs = ctx.inputs()?;

@@ -108,5 +108,13 @@ fn a_declared_output_that_the_params_cannot_give_is_refused_at_start() {
         .param("magnitude", "log")
         .end("raw")
         .run(run);
-    assert!(matches!(unknown, Err(Error::Param { name, .. }) if name == "magnitude"));
+    // The contract's choices refuse it before the body runs, naming the param.
+    let Err(refused) = unknown else {
+        panic!("magnitude \"log\" was accepted");
+    };
+    let refused = refused.to_string();
+    assert!(
+        refused.contains("magnitude") && refused.contains("linear, sqrt"),
+        "{refused}"
+    );
 }
