@@ -173,17 +173,11 @@ impl NodeSpec {
     }
 
     pub fn restart(&self) -> RestartSpec {
-        self.restart
-            .as_ref()
-            .map(|r| RestartSpec::clone(r))
-            .unwrap_or_default()
+        self.restart.as_deref().cloned().unwrap_or_default()
     }
 
     pub fn align(&self) -> AlignSpec {
-        self.align
-            .as_ref()
-            .map(|a| AlignSpec::clone(a))
-            .unwrap_or_default()
+        self.align.as_deref().cloned().unwrap_or_default()
     }
 
     /// Source nodes have no connected inputs; `--frames N` limits what they emit.
