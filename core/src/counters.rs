@@ -12,7 +12,7 @@
 //! block of [`WORDS`] words per output and per input, in the order of the node's entry in
 //! the graph file (outputs, then inputs, each sorted by name, connected or not).
 
-use crate::error::{Error, Result};
+use crate::error::{Context, Error, ErrorKind, Result};
 use memmap2::MmapMut;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -106,20 +106,22 @@ impl Counters {
         let mut header = vec![0u64; words(inputs, outputs)];
         header[..HEADER_WORDS].copy_from_slice(&[MAGIC, VERSION, inputs as u64, outputs as u64]);
         std::fs::write(path, bytemuck::cast_slice::<u64, u8>(&header))
-            .map_err(|e| Error::Usage(format!("cannot create {}: {e}", path.display())))
+            .with_context(ErrorKind::Io, || {
+                format!("cannot create {}", path.display())
+            })
     }
 
     /// Map an existing file, checking that it was laid out for these port counts.
     pub fn open(path: &Path, inputs: usize, outputs: usize) -> Result<Counters> {
-        let fail = |why: String| Error::Usage(format!("counters {}: {why}", path.display()));
+        let doing = || format!("counters {}", path.display());
         let file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
             .open(path)
-            .map_err(|e| fail(e.to_string()))?;
+            .with_context(ErrorKind::Io, doing)?;
         // SAFETY: the file is only ever changed through atomics of this module, by one node
         // and read by its supervisor; its length is checked before any word is touched.
-        let map = unsafe { MmapMut::map_mut(&file) }.map_err(|e| fail(e.to_string()))?;
+        let map = unsafe { MmapMut::map_mut(&file) }.with_context(ErrorKind::Io, doing)?;
         let counters = Counters {
             memory: Memory::Shared(map),
             inputs,
@@ -129,9 +131,13 @@ impl Counters {
         let len_ok = counters.len() == words(inputs, outputs);
         if !len_ok || (0..HEADER_WORDS).any(|i| counters.word(i).load(Ordering::Relaxed) != want[i])
         {
-            return Err(fail(format!(
-                "not laid out for {inputs} inputs and {outputs} outputs"
-            )));
+            return Err(Error::new(
+                ErrorKind::Io,
+                format!(
+                    "{}: not laid out for {inputs} inputs and {outputs} outputs",
+                    doing()
+                ),
+            ));
         }
         Ok(counters)
     }

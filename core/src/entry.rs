@@ -168,7 +168,7 @@ impl From<Error> for Refusal {
             Error::Param { name, message } => Refusal::param(&name, message),
             e => Refusal {
                 key: None,
-                message: e.to_string(),
+                message: e.report().to_string(),
             },
         }
     }

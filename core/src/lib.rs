@@ -39,7 +39,7 @@ extern crate self as gradeflow_core;
 pub mod prelude {
     pub use crate::contract::{Contract, ParamContract, Part, PortContract, Refusal};
     pub use crate::entry::{NodeEntry, run_node_validated};
-    pub use crate::error::{Error, Result};
+    pub use crate::error::{Context, Error, ErrorKind, Result};
     pub use crate::graph::Dim;
     pub use crate::node::{
         FrameMeta, InputEvent, InputSet, Inputs, NodeContext, Output, Received, run_node,

@@ -3,7 +3,7 @@
 //! service setting from the same graph file, because iceoryx2 refuses to open a service
 //! whose settings differ from its creator's.
 
-use crate::error::{Error, Result};
+use crate::error::{Context, Error, ErrorKind, Result};
 use crate::graph::{Graph, Overflow};
 use crate::tensor::{PAYLOAD_ALIGN, TensorHeader};
 use iceoryx2::port::listener::Listener;
@@ -39,16 +39,19 @@ pub fn iox_node_name(graph: &str, node: &str) -> String {
 }
 
 fn service_name(s: &str) -> Result<ServiceName> {
-    ServiceName::new(s).map_err(|e| Error::transport(format!("invalid service name {s:?}"), e))
+    ServiceName::new(s).with_context(ErrorKind::Transport, || {
+        format!("invalid service name {s:?}")
+    })
 }
 
 pub fn create_iox_node(name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
-    let node_name = NodeName::new(name)
-        .map_err(|e| Error::transport(format!("invalid node name {name:?}"), e))?;
+    let node_name = NodeName::new(name).with_context(ErrorKind::Transport, || {
+        format!("invalid node name {name:?}")
+    })?;
     NodeBuilder::new()
         .name(&node_name)
         .create::<Ipc>()
-        .map_err(|e| Error::transport("cannot create iceoryx2 node", e))
+        .context(ErrorKind::Transport, "cannot create iceoryx2 node")
 }
 
 /// Settings of one output's services, derived from the graph.
@@ -135,7 +138,9 @@ impl EdgeConfig {
             .max_subscribers(self.max_subscribers)
             .max_nodes(self.max_nodes)
             .open_or_create()
-            .map_err(|e| Error::transport(format!("cannot open service {:?}", self.service), e))
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot open service {:?}", self.service)
+            })
     }
 
     /// The output's event service: the producer notifies new data; each graph consumer
@@ -150,8 +155,8 @@ impl EdgeConfig {
             .max_notifiers(MAX_PUBLISHERS + self.max_subscribers)
             .max_nodes(self.max_nodes)
             .open_or_create()
-            .map_err(|e| {
-                Error::transport(format!("cannot open event service {:?}", self.service), e)
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot open event service {:?}", self.service)
             })
     }
 }
@@ -231,18 +236,21 @@ impl ProducerPort {
                 }
             })
             .create()
-            .map_err(|e| {
-                Error::transport(
-                    format!("cannot create publisher on {:?}", config.service),
-                    e,
-                )
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot create publisher on {:?}", config.service)
             })?;
-        let notifier = event.notifier_builder().create().map_err(|e| {
-            Error::transport(format!("cannot create notifier on {:?}", config.service), e)
-        })?;
-        let acks = event.listener_builder().create().map_err(|e| {
-            Error::transport(format!("cannot create listener on {:?}", config.service), e)
-        })?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot create notifier on {:?}", config.service)
+            })?;
+        let acks = event
+            .listener_builder()
+            .create()
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot create listener on {:?}", config.service)
+            })?;
         Ok(ProducerPort {
             config,
             service,
@@ -308,20 +316,23 @@ impl ConsumerPort {
             .name(&name)
             .buffer_size(queue.clamp(1, config.buffer))
             .create()
-            .map_err(|e| {
-                Error::transport(
-                    format!("cannot create subscriber on {:?}", config.service),
-                    e,
-                )
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot create subscriber on {:?}", config.service)
             })?;
-        let listener = event.listener_builder().create().map_err(|e| {
-            Error::transport(format!("cannot create listener on {:?}", config.service), e)
-        })?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot create listener on {:?}", config.service)
+            })?;
         let ack = match consumer_index {
             Some(i) => {
-                let notifier = event.notifier_builder().create().map_err(|e| {
-                    Error::transport(format!("cannot create notifier on {:?}", config.service), e)
-                })?;
+                let notifier = event
+                    .notifier_builder()
+                    .create()
+                    .with_context(ErrorKind::Transport, || {
+                        format!("cannot create notifier on {:?}", config.service)
+                    })?;
                 Some((notifier, i))
             }
             None => None,
@@ -376,5 +387,7 @@ pub fn open_stats_service(
         .max_subscribers(4)
         .max_nodes(8)
         .open_or_create()
-        .map_err(|e| Error::transport(format!("cannot open stats service {name:?}"), e))
+        .with_context(ErrorKind::Transport, || {
+            format!("cannot open stats service {name:?}")
+        })
 }

@@ -3,7 +3,7 @@
 //! connection is open, and acknowledging its end-of-stream.
 
 use super::stop::latch_stop;
-use crate::error::{Error, Result};
+use crate::error::{Context, ErrorKind, Result};
 use crate::graph::{Graph, InputTable, Overflow, WakeMode};
 use crate::tensor::TensorHeader;
 use crate::transport::{self, ConsumerPort, EdgeConfig, Ipc, TensorSubscriber};
@@ -94,7 +94,7 @@ impl SharedInputs {
             WaitOwner {
                 waitset: WaitSetBuilder::new()
                     .create::<Ipc>()
-                    .map_err(|e| Error::transport("cannot create WaitSet", e))?,
+                    .context(ErrorKind::Transport, "cannot create WaitSet")?,
                 listeners,
             },
             |owner| {
@@ -103,7 +103,7 @@ impl SharedInputs {
                     .iter()
                     .map(|l| owner.waitset.attach_notification(l))
                     .collect::<std::result::Result<Vec<_>, _>>()
-                    .map_err(|e| Error::transport("cannot attach listener to WaitSet", e))
+                    .context(ErrorKind::Transport, "cannot attach listener to WaitSet")
             },
         )?;
         Ok(SharedInputs {
@@ -119,7 +119,9 @@ impl SharedInputs {
         let s = &self.subscriptions[port];
         s.subscriber
             .receive()
-            .map_err(|e| Error::transport(format!("input {:?}: receive failed", s.name), e))
+            .with_context(ErrorKind::Transport, || {
+                format!("input {:?}: receive failed", s.name)
+            })
     }
 
     /// Tell input `port`'s producer that its end-of-stream arrived.
@@ -172,7 +174,7 @@ impl SharedInputs {
         match result {
             Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => latch_stop(),
             Ok(_) => {}
-            Err(e) => return Err(Error::transport("WaitSet wait failed", e)),
+            Err(e) => return Err(e).context(ErrorKind::Transport, "WaitSet wait failed"),
         }
         Ok(())
     }

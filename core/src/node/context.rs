@@ -10,7 +10,7 @@ use super::stop::{latch_stop, stop_requested};
 use crate::contract::Contract;
 use crate::counters::Counters;
 use crate::entry::NodeEntry;
-use crate::error::{Error, Result};
+use crate::error::{Context, Error, ErrorKind, Result};
 use crate::graph::{Graph, NodeSpec, OutputSpec, check, split_port};
 use crate::stats::NodeStats;
 use crate::transport::{self, Ipc};
@@ -72,13 +72,8 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
     let mut ctx = match NodeContext::from_args(contract, args) {
         Ok(ctx) => ctx,
         Err(e) => {
-            tracing::error!("{e}");
-            // Before the node runs, only the transport can fail in a way a restart mends:
-            // a missing or bad graph, node id or param is the configuration's.
-            return match e {
-                Error::Transport { .. } | Error::Io(_) => ExitCode::FAILURE,
-                _ => ExitCode::from(crate::error::EXIT_CONFIG),
-            };
+            tracing::error!("{}", e.report());
+            return ExitCode::from(e.exit_class().code());
         }
     };
     let result = body(&mut ctx);
@@ -88,21 +83,11 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
             ExitCode::SUCCESS
         }
         Err(e) => {
-            tracing::error!("{e}");
+            tracing::error!("{}", e.report());
             ctx.accounting.publish();
             std::thread::sleep(STATS_LINGER);
-            exit_code(&e)
+            ExitCode::from(e.exit_class().code())
         }
-    }
-}
-
-/// [`EXIT_CONFIG`](crate::error::EXIT_CONFIG) for configuration errors, which the
-/// supervisor never restarts; 1 for everything else.
-fn exit_code(e: &Error) -> ExitCode {
-    if e.is_configuration() {
-        ExitCode::from(crate::error::EXIT_CONFIG)
-    } else {
-        ExitCode::FAILURE
     }
 }
 
@@ -111,7 +96,7 @@ fn parse_env<T: std::str::FromStr>(name: &str) -> Result<Option<T>> {
         Ok(v) => v
             .parse()
             .map(Some)
-            .map_err(|_| Error::Usage(format!("{name}={v:?} is not a valid number"))),
+            .map_err(|_| Error::configuration(format!("{name}={v:?} is not a valid number"))),
         Err(_) => Ok(None),
     }
 }
@@ -132,21 +117,23 @@ impl NodeContext {
             }
         }
         let graph_path = graph_path.ok_or_else(|| {
-            Error::Usage(format!(
+            Error::configuration(format!(
                 "no graph file: pass --graph FILE or set {}",
                 env::GRAPH
             ))
         })?;
         let node_id = node_id.ok_or_else(|| {
-            Error::Usage(format!("no node id: pass --node ID or set {}", env::NODE))
+            Error::configuration(format!("no node id: pass --node ID or set {}", env::NODE))
         })?;
         let epoch = parse_env(env::EPOCH)?.unwrap_or(0);
         let frame_limit = parse_env(env::MAX_FRAMES)?;
         let mut graph = Graph::load(graph_path)?;
         if let Ok(profile) = std::env::var(env::PROFILE) {
-            graph = graph.with_profile(&profile).map_err(Error::Usage)?;
+            graph = graph.with_profile(&profile).map_err(Error::configuration)?;
         }
-        let graph = graph.view_for(host.as_deref()).map_err(Error::Usage)?;
+        let graph = graph
+            .view_for(host.as_deref())
+            .map_err(Error::configuration)?;
         NodeContext::new(graph, &node_id, contract, epoch, frame_limit, rest)
     }
 
@@ -167,7 +154,7 @@ impl NodeContext {
         let stats_pub = transport::open_stats_service(&iox, &namespace, node_id)?
             .publisher_builder()
             .create()
-            .map_err(|e| Error::transport("cannot create stats publisher", e))?;
+            .context(ErrorKind::Transport, "cannot create stats publisher")?;
         let spec = graph.nodes().nth(index).expect("index found");
         let (inputs, outputs) = (spec.inputs.len(), spec.outputs.len());
         let counters = match std::env::var_os(env::COUNTERS) {
@@ -386,7 +373,9 @@ fn checked_entry(graph: &Graph, node_id: &str, contract: &Contract) -> Result<us
     let index = graph
         .nodes()
         .position(|n| n.id.as_str() == node_id)
-        .ok_or_else(|| Error::Usage(format!("graph {:?} has no node {node_id:?}", graph.name())))?;
+        .ok_or_else(|| {
+            Error::configuration(format!("graph {:?} has no node {node_id:?}", graph.name()))
+        })?;
     let mut rep = graph.reporter();
     check::check_contract(
         graph,

@@ -319,7 +319,7 @@ impl Inputs {
                     .filter(|(i, (_, q))| q.is_empty() && !self.aligner.drained(*i))
                     .map(|(_, (p, _))| p.name.as_str())
                     .collect();
-                Err(Error::Usage(format!(
+                Err(Error::configuration(format!(
                     "in-process inputs {} ran out of fed frames without end-of-stream, so a \
                      real run would wait here forever: feed their end (NodeTest::end)",
                     open.join(", ")

@@ -5,7 +5,7 @@
 use super::accounting::Accounting;
 use super::stop::stop_requested;
 use crate::counters::OutputCount;
-use crate::error::{Error, Result};
+use crate::error::{Context, Error, ErrorKind, Result};
 use crate::graph::Graph;
 use crate::tensor::TensorHeader;
 use crate::transport::{self, EdgeConfig, Ipc, ProducerPort};
@@ -70,21 +70,25 @@ impl SharedOutput {
     ) -> Result<()> {
         self.port.refresh_subscribers();
         let publisher = &self.port.publisher;
-        let sample = publisher.loan_slice_uninit(bytes.max(1)).map_err(|e| {
-            Error::transport(format!("output {name:?}: cannot loan {bytes} bytes"), e)
-        })?;
+        let sample = publisher
+            .loan_slice_uninit(bytes.max(1))
+            .with_context(ErrorKind::Transport, || {
+                format!("output {name:?}: cannot loan {bytes} bytes")
+            })?;
         // SAFETY: u8 has no invalid bit patterns and the segment is mapped memory; the
         // contract of `fill` is to overwrite the payload before it is sent.
         let mut sample = unsafe { sample.assume_init() };
         fill(&mut sample.payload_mut()[..bytes]);
         *sample.user_header_mut() = stamp();
-        sample
-            .send()
-            .map_err(|e| Error::transport(format!("output {name:?}: send failed"), e))?;
+        sample.send().with_context(ErrorKind::Transport, || {
+            format!("output {name:?}: send failed")
+        })?;
         self.port
             .notifier
             .notify()
-            .map_err(|e| Error::transport(format!("output {name:?}: notify failed"), e))?;
+            .with_context(ErrorKind::Transport, || {
+                format!("output {name:?}: notify failed")
+            })?;
         Ok(())
     }
 
@@ -136,7 +140,10 @@ impl SharedOutput {
         let mut last_hello: Option<Instant> = None;
         while seen.iter().any(|s| !s) {
             if stop_requested() {
-                return Err(Error::Port("stopped while waiting for consumers".into()));
+                return Err(Error::new(
+                    ErrorKind::Transport,
+                    "stopped while waiting for consumers",
+                ));
             }
             if Instant::now() > deadline {
                 tracing::warn!(
@@ -150,7 +157,9 @@ impl SharedOutput {
                 self.port
                     .notifier
                     .notify_with_custom_event_id(transport::HELLO_EVENT)
-                    .map_err(|e| Error::transport(format!("output {name:?}: notify failed"), e))?;
+                    .with_context(ErrorKind::Transport, || {
+                        format!("output {name:?}: notify failed")
+                    })?;
             }
             let _ = self.port.acks.try_wait(|event| {
                 let first = transport::connected_event(0).as_value();

@@ -6,7 +6,7 @@ pub mod process;
 pub mod summary;
 
 use crate::counters::Counters;
-use crate::error::{EXIT_CONFIG, Error, Result};
+use crate::error::{Context, Error, ErrorKind, ExitClass, Result};
 use crate::graph::{Graph, RestartPolicy, exec, split_port};
 use crate::node::{self, stop_requested};
 use crate::stats::NodeStats;
@@ -120,14 +120,14 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     let mut procs = Vec::new();
     for n in start_order(graph).into_iter().filter(|n| !n.remote) {
         let id = (*n.id).clone();
-        let exe = exec::resolve_exec(graph, &n.exec).map_err(Error::Usage)?;
+        let exe = exec::resolve_exec(graph, &n.exec).map_err(Error::configuration)?;
         let ports = (n.inputs.len(), n.outputs.len());
         let counters = counters_path(&namespace, &id);
         Counters::create(&counters, ports.0, ports.1)?;
         let stats_sub = transport::open_stats_service(&iox, &namespace, &id)?
             .subscriber_builder()
             .create()
-            .map_err(|e| Error::transport("cannot subscribe to node statistics", e))?;
+            .context(ErrorKind::Transport, "cannot subscribe to node statistics")?;
         procs.push(Proc {
             id,
             exe,
@@ -209,12 +209,8 @@ impl Supervisor<'_> {
         {
             cmd.env(node::env::MAX_FRAMES, n.to_string());
         }
-        let mut child = process::spawn(cmd).map_err(|e| {
-            Error::Usage(format!(
-                "cannot start node {:?} ({}): {e}",
-                p.id,
-                p.exe.display()
-            ))
+        let mut child = process::spawn(cmd).with_context(ErrorKind::Io, || {
+            format!("cannot start node {:?} ({})", p.id, p.exe.display())
         })?;
         let pid = child.id();
         for stream in [
@@ -365,7 +361,10 @@ impl Supervisor<'_> {
         p.carried.add_process(&reaped);
         p.settle_crash();
         let ok = reaped.status.success();
-        let configuration = reaped.status == ExitStatus::Code(i32::from(EXIT_CONFIG));
+        let configuration = matches!(
+            reaped.status,
+            ExitStatus::Code(code) if ExitClass::of_code(code) == ExitClass::Configuration
+        );
         let wants_restart = match p.policy.policy {
             _ if configuration => false,
             RestartPolicy::Never => false,
@@ -654,7 +653,7 @@ fn ensure_not_running(graph: &str) -> Result<()> {
         CallbackProgression::Continue
     });
     if running {
-        return Err(Error::Usage(format!(
+        return Err(Error::configuration(format!(
             "graph {graph:?} is already running on this host (stop its supervisor first)"
         )));
     }

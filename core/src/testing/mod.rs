@@ -487,7 +487,7 @@ fn frames(name: &str, producer: &OutputSpec, fed: Vec<Fed>) -> Result<VecDeque<F
 }
 
 fn misuse(message: String) -> Error {
-    Error::Usage(format!("testing: {message}"))
+    Error::configuration(format!("testing: {message}"))
 }
 
 /// What a node did in a [`NodeTest::run`].

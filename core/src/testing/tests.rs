@@ -3,7 +3,7 @@
 
 use super::{Delivery, NodeTest, fixed};
 use crate::contract::{Contract, ParamContract, PortContract};
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result};
 use crate::graph::{AlignPolicy, OutputSpec, Overflow};
 use crate::node::{FrameMeta, NodeContext};
 use crate::tensor::DType;
@@ -121,9 +121,11 @@ fn fed_frames_without_an_end_fail_instead_of_waiting_forever() {
     let result = NodeTest::new(pair_contract())
         .feed_slice("a", meta(1), &[1], &[0u64])
         .run(pair);
-    let Err(Error::Usage(message)) = result else {
-        panic!("expected a usage error");
+    let Err(e @ Error::Failed { .. }) = result else {
+        panic!("expected a configuration error");
     };
+    assert_eq!(e.kind(), ErrorKind::Configuration);
+    let message = e.to_string();
     assert!(message.contains("inputs a ran out"), "{message}");
 }
 

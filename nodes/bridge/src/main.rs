@@ -151,8 +151,7 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
         listen,
         connect,
     }
-    .open()
-    .map_err(Error::Usage)?;
+    .open()?;
     let mut channels = vec![];
     for (port, spec) in &ports {
         let formats = match formats_param.get(port) {
@@ -206,7 +205,9 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
                 })
                 .express(true)
                 .wait()
-                .map_err(|e| Error::Usage(format!("cannot declare Zenoh publisher {key}: {e}")))?;
+                .with_context(ErrorKind::Transport, || {
+                    format!("cannot declare Zenoh publisher {key}")
+                })?;
             let matching = Arc::new(AtomicBool::new(
                 publisher
                     .matching_status()
@@ -220,7 +221,9 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
                 .callback(move |s| m.store(s.matching(), Ordering::Relaxed))
                 .background()
                 .wait()
-                .map_err(|e| Error::Usage(format!("cannot watch subscribers of {key}: {e}")))?;
+                .with_context(ErrorKind::Transport, || {
+                    format!("cannot watch subscribers of {key}")
+                })?;
             channels.push(Channel {
                 port: port.clone(),
                 format,
@@ -258,7 +261,9 @@ fn bridge(ctx: &mut NodeContext) -> Result<()> {
                 }
             })
             .wait()
-            .map_err(|e| Error::Usage(format!("cannot declare queryable for {}: {e}", ch.key)))?;
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot declare queryable for {}", ch.key)
+            })?;
         queryables.push(q);
     }
     let status_thread = if link {
@@ -453,7 +458,9 @@ fn spawn_status(ctx: &NodeContext, session: &zenoh::Session) -> Result<StatusThr
                 .wait();
         })
         .wait()
-        .map_err(|e| Error::Usage(format!("cannot declare queryable {key}: {e}")))?;
+        .with_context(ErrorKind::Transport, || {
+            format!("cannot declare queryable {key}")
+        })?;
     let stop = Arc::new(AtomicBool::new(false));
     let session = session.clone();
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
@@ -496,6 +503,6 @@ fn spawn_status(ctx: &NodeContext, session: &zenoh::Session) -> Result<StatusThr
     });
     ready_rx
         .recv()
-        .map_err(|_| Error::Usage("the status thread did not start".into()))??;
+        .map_err(|_| Error::new(ErrorKind::Transport, "the status thread did not start"))??;
     Ok((stop, t))
 }

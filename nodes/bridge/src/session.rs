@@ -4,6 +4,7 @@
 //! with TLS, user/password authentication and access control) replaces those defaults;
 //! `listen` and `connect` given alongside it still apply.
 
+use gradeflow_core::error::{Context, ErrorKind, Result};
 use std::path::PathBuf;
 
 /// The endpoint a monitoring bridge listens on unless told otherwise.
@@ -21,10 +22,12 @@ fn json_list(v: &[String]) -> String {
 }
 
 impl ZenohOptions {
-    pub fn config(&self) -> Result<zenoh::Config, String> {
+    pub fn config(&self) -> Result<zenoh::Config> {
         let mut c = match &self.config {
             Some(p) => zenoh::Config::from_file(p)
-                .map_err(|e| format!("cannot read Zenoh config {}: {e}", p.display()))?,
+                .with_context(ErrorKind::Configuration, || {
+                    format!("cannot read Zenoh config {}", p.display())
+                })?,
             None => {
                 let mut c = zenoh::Config::default();
                 let set = |c: &mut zenoh::Config, k: &str, v: &str| {
@@ -39,11 +42,15 @@ impl ZenohOptions {
         };
         if !self.listen.is_empty() {
             c.insert_json5("listen/endpoints", &json_list(&self.listen))
-                .map_err(|e| format!("bad listen endpoints {:?}: {e}", self.listen))?;
+                .with_context(ErrorKind::Configuration, || {
+                    format!("bad listen endpoints {:?}", self.listen)
+                })?;
         }
         if !self.connect.is_empty() {
             c.insert_json5("connect/endpoints", &json_list(&self.connect))
-                .map_err(|e| format!("bad connect endpoints {:?}: {e}", self.connect))?;
+                .with_context(ErrorKind::Configuration, || {
+                    format!("bad connect endpoints {:?}", self.connect)
+                })?;
         }
         Ok(c)
     }
@@ -51,7 +58,7 @@ impl ZenohOptions {
     /// The config of a session that accepts no connections: no listening endpoint,
     /// whatever the config file says, and none of the file's access control, which needs
     /// the user names that only the accepting side of a connection learns.
-    pub fn outbound_only_config(&self) -> Result<zenoh::Config, String> {
+    pub fn outbound_only_config(&self) -> Result<zenoh::Config> {
         let mut config = self.config()?;
         for (k, v) in [
             ("listen/endpoints", "[]"),
@@ -61,30 +68,30 @@ impl ZenohOptions {
         ] {
             config
                 .insert_json5(k, v)
-                .map_err(|e| format!("cannot set {k}: {e}"))?;
+                .with_context(ErrorKind::Configuration, || format!("cannot set {k}"))?;
         }
         Ok(config)
     }
 
-    pub fn open_outbound_only(&self) -> Result<zenoh::Session, String> {
+    pub fn open_outbound_only(&self) -> Result<zenoh::Session> {
         open(self.outbound_only_config()?, self)
     }
 
-    pub fn open(&self) -> Result<zenoh::Session, String> {
+    pub fn open(&self) -> Result<zenoh::Session> {
         open(self.config()?, self)
     }
 }
 
-fn open(config: zenoh::Config, o: &ZenohOptions) -> Result<zenoh::Session, String> {
-    {
-        use zenoh::Wait;
-        zenoh::open(config).wait().map_err(|e| {
+fn open(config: zenoh::Config, o: &ZenohOptions) -> Result<zenoh::Session> {
+    use zenoh::Wait;
+    zenoh::open(config)
+        .wait()
+        .with_context(ErrorKind::Transport, || {
             format!(
-                "cannot open a Zenoh session (listen {:?}, connect {:?}): {e}",
+                "cannot open a Zenoh session (listen {:?}, connect {:?})",
                 o.listen, o.connect
             )
         })
-    }
 }
 
 #[cfg(test)]

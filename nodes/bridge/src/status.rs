@@ -1,6 +1,7 @@
 //! Node health as remote users see it: each local node's latest statistics record (the
 //! same iceoryx2 service the supervisor reads), with its rate over the last interval.
 
+use gradeflow_core::error::{Context, ErrorKind};
 use gradeflow_core::graph::Graph;
 use gradeflow_core::stats::NodeStats;
 use gradeflow_core::transport::{self, Ipc};
@@ -68,9 +69,7 @@ impl StatusBoard {
             let sub = transport::open_stats_service(&iox, &ns, &id)?
                 .subscriber_builder()
                 .create()
-                .map_err(|e| {
-                    gradeflow_core::Error::transport("cannot subscribe to statistics", e)
-                })?;
+                .context(ErrorKind::Transport, "cannot subscribe to statistics")?;
             nodes.push(Watched {
                 id,
                 sub,

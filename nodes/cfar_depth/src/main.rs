@@ -90,8 +90,8 @@ fn main() -> ExitCode {
             cy: h as f32 / 2.0,
         };
         let (splat, fill) = (p.splat, p.fill);
-        let mut cfar =
-            CfarDepth::new(radar.clone(), params).map_err(|e| Error::Usage(e.to_string()))?;
+        let mut cfar = CfarDepth::new(radar.clone(), params)
+            .context(ErrorKind::Configuration, "cannot set up CFAR")?;
         let out = ctx.output("depth")?;
         let mut inputs = ctx.inputs()?;
         while let Some(set) = inputs.recv()? {

@@ -58,14 +58,14 @@ fn main() -> ExitCode {
             rate_hz: rate,
             r#loop: looping,
         } = ctx.params()?;
-        let data_error = |e: gradeflow_dataset::DatasetError| Error::Contract(e.to_string());
         let mut streams = Vec::new();
         for (name, source, _) in ARRAYS {
             if !ctx.spec().outputs.contains_key(name) {
                 continue;
             }
             let (file, descr) = (source.file(), source.descr());
-            let array = FrameArray::open(&dir.join(file)).map_err(data_error)?;
+            let array = FrameArray::open(&dir.join(file))
+                .context(ErrorKind::Configuration, "cannot open the dataset")?;
             if array.descr() != descr {
                 return Err(Error::Contract(format!(
                     "output `{name}` needs {file} of {descr}, it holds {}",
@@ -111,14 +111,16 @@ fn main() -> ExitCode {
                     iiqq.resize(array.frame_bytes() / 2, 0);
                     array
                         .read(i, bytemuck::cast_slice_mut(&mut iiqq))
-                        .map_err(data_error)?;
+                        .context(ErrorKind::Io, "cannot read the dataset")?;
                     out.publish_typed::<Complex32>(meta, shape, |dst| {
                         read = iq_from_iiqq_into(&iiqq, dst)
                             .map_err(|e| Error::Contract(e.to_string()));
                     })?;
                 } else {
                     out.publish(meta, shape, |buf| {
-                        read = array.read(i, buf).map_err(data_error)
+                        read = array
+                            .read(i, buf)
+                            .context(ErrorKind::Io, "cannot read the dataset")
                     })?;
                 }
                 read?;

@@ -70,7 +70,7 @@ fn main() -> ExitCode {
     run_node_validated(contract, read_models, |ctx, (checked, steps, seed)| {
         let mut diffusion = checked
             .into_runnable()
-            .map_err(|e| Error::Contract(e.to_string()))?;
+            .context(ErrorKind::Model, "cannot optimise the diffusion models")?;
         let [h, w] = diffusion.depth_shape();
         let guided = ctx.upstream("guidance").is_some();
         tracing::info!(
@@ -93,7 +93,7 @@ fn main() -> ExitCode {
             let frame_seed = seed ^ set.frame_id().wrapping_mul(0x9E37_79B9_7F4A_7C15);
             diffusion
                 .refine(radar.as_slice::<f32>()?, guidance, frame_seed, &mut refined)
-                .map_err(|e| Error::Contract(e.to_string()))?;
+                .context(ErrorKind::Model, "refinement failed")?;
             let mut meta = set.meta();
             if guided && guidance.is_none() {
                 meta.flags |= flags::DEGRADED;

@@ -77,8 +77,8 @@ fn serve(ctx: &mut NodeContext) -> Result<()> {
             .message_encoding(v.message_encoding())
             .schema(v.schema())
             .build_raw()
-            .map_err(|e| {
-                Error::Usage(format!("cannot create Foxglove channel {}: {e}", v.topic))
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot create Foxglove channel {}", v.topic)
             })?;
         channels.push(ch);
     }
@@ -87,10 +87,8 @@ fn serve(ctx: &mut NodeContext) -> Result<()> {
         .bind(host.as_str(), port)
         .context(&fox)
         .start_blocking()
-        .map_err(|e| {
-            Error::Usage(format!(
-                "cannot start the Foxglove server on {host}:{port}: {e}"
-            ))
+        .with_context(ErrorKind::Transport, || {
+            format!("cannot start the Foxglove server on {host}:{port}")
         })?;
     tracing::info!(
         "Foxglove WebSocket server on ws://{host}:{}: {} topics ({})",

@@ -27,10 +27,15 @@ pub struct TensorSpec {
     pub shape: Vec<usize>,
 }
 
-/// In a node, a model that does not honour the contract stops the node with a contract error.
+/// In a running node, a model that fails stops the node with a model error; a model that
+/// does not fit the graph is refused before, by the node's validation hook.
 impl From<OnnxError> for gradeflow_core::Error {
     fn from(e: OnnxError) -> Self {
-        gradeflow_core::Error::Contract(e.to_string())
+        gradeflow_core::Error::Failed {
+            kind: gradeflow_core::error::ErrorKind::Model,
+            doing: "the model failed".into(),
+            source: Some(e.into()),
+        }
     }
 }
 

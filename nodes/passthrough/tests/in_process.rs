@@ -43,7 +43,11 @@ fn nothing_can_follow_the_end() {
         .end("in")
         .feed("in", meta(0, 0), &[1], &[1])
         .run(run);
-    assert!(matches!(after_end, Err(Error::Usage(m)) if m.contains("after its end-of-stream")));
+    let Err(e) = after_end else {
+        panic!("a frame after the end was accepted");
+    };
+    assert_eq!(e.kind(), ErrorKind::Configuration);
+    assert!(e.to_string().contains("after its end-of-stream"), "{e}");
 }
 
 #[test]

@@ -265,25 +265,25 @@ fn run_capture(ctx: &mut NodeContext, p: &RadarParams, profile: &Profile) -> Res
     let data = addr("bind", &p.bind, p.data_port)?;
     let asked = p.recv_buffer;
     let socket = dca1000::bind_data_socket(data, asked)
-        .map_err(|e| Error::Usage(format!("cannot listen on {data}: {e}")))?;
+        .with_context(ErrorKind::Io, || format!("cannot listen on {data}"))?;
     // Linux reports twice what it grants (the rest is its bookkeeping), capped by rmem_max.
     let granted = socket2::SockRef::from(&socket)
         .recv_buffer_size()
-        .map_err(|e| Error::Usage(format!("capture socket on {data}: {e}")))?;
+        .with_context(ErrorKind::Io, || format!("capture socket on {data}"))?;
     let threaded = p.receive_thread;
     let mut datagrams = if threaded {
         Datagrams::threaded(socket, dca1000::receiver::CHANNEL_DATAGRAMS)
     } else {
         Datagrams::inline(socket)
     }
-    .map_err(|e| Error::Usage(format!("capture socket on {data}: {e}")))?;
+    .with_context(ErrorKind::Io, || format!("capture socket on {data}"))?;
     let control = if p.configure {
         let card = addr("fpga", &p.fpga, p.config_port)?;
         let bind = SocketAddr::new(data.ip(), p.host_config_port);
         let c = Control::connect(bind, card, Duration::from_secs(1))
-            .map_err(|e| Error::Usage(e.to_string()))?;
+            .context(ErrorKind::Io, "cannot reach the DCA1000")?;
         c.start(p.packet_delay_us)
-            .map_err(|e| Error::Usage(e.to_string()))?;
+            .context(ErrorKind::Io, "cannot start the DCA1000")?;
         tracing::info!("DCA1000 at {card} configured and recording");
         Some(c)
     } else {
@@ -297,7 +297,7 @@ fn run_capture(ctx: &mut NodeContext, p: &RadarParams, profile: &Profile) -> Res
             message: format!("radar_cli is {port:?}: name the profile to send over it"),
         })?;
         let n = gradeflow_radar::cli::configure(port, radar_cfg, Duration::from_secs(2))
-            .map_err(|e| Error::Usage(e.to_string()))?;
+            .context(ErrorKind::Io, "cannot configure the radar")?;
         tracing::info!(
             "radar at {port}: {n} profile commands from {} accepted",
             radar_cfg.display()
@@ -336,7 +336,7 @@ fn run_capture(ctx: &mut NodeContext, p: &RadarParams, profile: &Profile) -> Res
             }
             Ok(None) => {}
             Err(e) => {
-                result = Err(Error::Usage(format!("capture socket on {data}: {e}")));
+                result = Err(e).with_context(ErrorKind::Io, || format!("capture socket on {data}"));
                 break;
             }
         }

@@ -94,9 +94,10 @@ pub fn run(ctx: &mut NodeContext) -> Result<()> {
         }
     }
     if !report_path.is_empty() {
-        let json =
-            serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?;
-        std::fs::write(&report_path, json)?;
+        let json = serde_json::to_string_pretty(&report)
+            .context(ErrorKind::Io, "cannot serialise the report")?;
+        std::fs::write(&report_path, json)
+            .with_context(ErrorKind::Io, || format!("cannot write {report_path}"))?;
     }
     Ok(())
 }

@@ -189,14 +189,12 @@ fn raw_zenoh(frames: u64, bytes: usize) -> Result<Hop> {
         listen: vec![endpoint.clone()],
         ..ZenohOptions::default()
     }
-    .open()
-    .map_err(anyhow::Error::msg)?;
+    .open()?;
     let subscriber_session = ZenohOptions {
         connect: vec![endpoint],
         ..ZenohOptions::default()
     }
-    .open()
-    .map_err(anyhow::Error::msg)?;
+    .open()?;
     let (tx, rx) = std::sync::mpsc::channel::<u64>();
     let _sub = subscriber_session
         .declare_subscriber("bench/raw")

@@ -60,7 +60,7 @@ pub fn run(args: MonitorArgs) -> Result<ExitCode> {
         listen: vec![],
         connect: vec![args.connect.clone()],
     };
-    let session = options.open().map_err(anyhow::Error::msg)?;
+    let session = options.open()?;
     let graph = match &args.graph {
         Some(g) if g.ends_with(".toml") => {
             let text = std::fs::read_to_string(g).with_context(|| format!("cannot read {g}"))?;

@@ -79,7 +79,7 @@ fn import(ctx: &mut NodeContext) -> Result<()> {
         })
         .collect::<Result<Vec<_>>>()?;
 
-    let session = options.open_outbound_only().map_err(Error::Usage)?;
+    let session = options.open_outbound_only()?;
     // One bounded queue for all ports: a full queue blocks Zenoh's receiving thread, which
     // is how back-pressure reaches the sending host.
     let (tx, rx) = mpsc::sync_channel::<(usize, Vec<u8>)>(queue.max(1));
@@ -94,13 +94,17 @@ fn import(ctx: &mut NodeContext) -> Result<()> {
                 let _ = tx.send((i, sample.payload().to_bytes().into_owned()));
             })
             .wait()
-            .map_err(|e| Error::Usage(format!("cannot subscribe to {key}: {e}")))?;
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot subscribe to {key}")
+            })?;
         subscribers.push(sub);
         let token = session
             .liveliness()
             .declare_token(keys::import_key(&graph, &p.name, &host))
             .wait()
-            .map_err(|e| Error::Usage(format!("cannot declare liveliness for {key}: {e}")))?;
+            .with_context(ErrorKind::Transport, || {
+                format!("cannot declare liveliness for {key}")
+            })?;
         tokens.push(token);
     }
     drop(tx);

@@ -102,16 +102,16 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
     let ports: Vec<(String, OutputSpec)> = inputs.values().cloned().collect();
     let plan = view::plan(&ports, &views, auto_views).map_err(|e| usage("views", e))?;
 
-    let io = |e: gradeflow_mcap::writer::WriteError| Error::Usage(e.to_string());
-    let mut file = RecordingWriter::create(&path).map_err(io)?;
+    let mut file = RecordingWriter::create(&path).context(ErrorKind::Io, "cannot record")?;
     file.attach_graph(&graph_without(ctx.graph(), ctx.id()))
-        .map_err(io)?;
+        .context(ErrorKind::Io, "cannot record")?;
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
     for (port, spec) in &ports {
         if !channels.contains_key(port) {
             channels.insert(
                 port.clone(),
-                file.add_tensor_channel(port, spec).map_err(io)?,
+                file.add_tensor_channel(port, spec)
+                    .context(ErrorKind::Io, "cannot record")?,
             );
         }
     }
@@ -119,7 +119,7 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
     for v in &plan {
         view_channels.push(
             file.add_channel(&v.topic, &v.schema(), v.message_encoding())
-                .map_err(io)?,
+                .context(ErrorKind::Io, "cannot record")?,
         );
     }
     tracing::info!(
@@ -243,7 +243,7 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         topics,
     };
     let finished = if error.is_none() {
-        file.finish(summary).map_err(io)
+        file.finish(summary).context(ErrorKind::Io, "cannot record")
     } else {
         Ok(())
     };
@@ -258,17 +258,20 @@ fn record(ctx: &mut NodeContext) -> Result<()> {
         report.max_lag_ms
     );
     if let Some(file) = report_path {
-        let json =
-            serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?;
+        let json = serde_json::to_string_pretty(&report)
+            .context(ErrorKind::Io, "cannot serialise the report")?;
         std::fs::write(&file, json)
-            .map_err(|e| Error::Usage(format!("cannot write {}: {e}", file.display())))?;
+            .with_context(ErrorKind::Io, || format!("cannot write {}", file.display()))?;
     }
     finished?;
     match error {
-        Some(e) => Err(Error::Usage(format!(
-            "recording {} stopped early ({e}); {} frames lost",
-            report.path, report.lost
-        ))),
+        Some(e) => Err(Error::new(
+            ErrorKind::Io,
+            format!(
+                "recording {} stopped early ({e}); {} frames lost",
+                report.path, report.lost
+            ),
+        )),
         None => Ok(()),
     }
 }

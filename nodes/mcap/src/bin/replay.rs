@@ -5,7 +5,7 @@
 //! to the `step` file (a FIFO).
 
 use gradeflow_core::prelude::*;
-use gradeflow_mcap::reader::{ReadError, RecordingReader};
+use gradeflow_mcap::reader::RecordingReader;
 use std::collections::HashMap;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
@@ -43,10 +43,6 @@ fn main() -> ExitCode {
     .any_outputs()
     .params::<ReplayParams>();
     run_node(contract, replay)
-}
-
-fn read_err(e: ReadError) -> Error {
-    Error::Usage(e.to_string())
 }
 
 /// Lines of the step file, read on a thread so that waiting for one stays responsive to a
@@ -107,8 +103,8 @@ fn replay(ctx: &mut NodeContext) -> Result<()> {
     let mut frames = 0u64;
     let mut published = 0u64;
     loop {
-        let mut rec = RecordingReader::open(&path).map_err(read_err)?;
-        let mut first = rec.next_message().map_err(read_err)?;
+        let mut rec = RecordingReader::open(&path).context(ErrorKind::Io, "cannot replay")?;
+        let mut first = rec.next_message().context(ErrorKind::Io, "cannot replay")?;
         check_topics(&rec, &path, &outputs)?;
         let mut current_frame: Option<u64> = None;
         let mut frame_acq = 0u64;
@@ -120,12 +116,12 @@ fn replay(ctx: &mut NodeContext) -> Result<()> {
             .map(Ok)
             .or_else(|| rec.next_message().transpose())
         {
-            let m = m.map_err(read_err)?;
+            let m = m.context(ErrorKind::Io, "cannot replay")?;
             let Some(out) = outputs.get(&m.channel.topic) else {
                 continue;
             };
-            let (h, payload) = m.tensor().map_err(|e| {
-                Error::Usage(format!("{}: {}: {e}", path.display(), m.channel.topic))
+            let (h, payload) = m.tensor().with_context(ErrorKind::Io, || {
+                format!("{}: {}", path.display(), m.channel.topic)
             })?;
             if h.dtype() != Some(out.spec().dtype) {
                 return Err(Error::Port(format!(
