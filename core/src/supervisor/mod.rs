@@ -2,24 +2,26 @@
 //! their logs, reads their statistics, restarts them per policy after cleaning the dead
 //! process's iceoryx2 resources, and stops the graph gracefully.
 
+mod child;
+mod footprint;
 pub mod process;
+mod restart;
+mod status;
 pub mod summary;
 
 use crate::counters::Counters;
-use crate::error::{Context, Error, ErrorKind, ExitClass, Result};
-use crate::graph::{Graph, RestartPolicy, exec, split_port};
-use crate::node::{self, stop_requested};
+use crate::error::{Context, Error, ErrorKind, Result};
+use crate::graph::{Graph, exec, split_port};
+use crate::node::stop_requested;
 use crate::stats::NodeStats;
 use crate::transport::{self, Ipc};
-use iceoryx2::node::NodeView;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
+use child::{Proc, State};
+pub use footprint::counters_path;
+use footprint::{ensure_not_running, remove_stale_counters, supervisor_node_name};
 use process::{ExitStatus, Reaped};
-use std::collections::VecDeque;
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::{Arc, Mutex};
+use restart::{Exit, History, Verdict};
+use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 pub use summary::{EdgeSummary, NodeSummary, Summary};
 
@@ -60,51 +62,6 @@ pub enum Outcome {
     Failed { node: String, reason: String },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum State {
-    Running {
-        pid: u32,
-    },
-    /// Waiting for its restart backoff to pass.
-    Restarting {
-        at: Instant,
-    },
-    Finished,
-    Failed,
-    Stopped,
-}
-
-struct Proc {
-    id: String,
-    exe: PathBuf,
-    policy: crate::graph::RestartSpec,
-    is_source: bool,
-    state: State,
-    epoch: u32,
-    restarts: u32,
-    /// When the restarts within the current `restart_window_s` happened.
-    recent_restarts: VecDeque<Instant>,
-    consecutive_failures: u32,
-    started: Instant,
-    /// The node's frame accounting file, for the whole run ([`crate::counters`]).
-    counters: PathBuf,
-    /// (inputs, outputs) the counters are laid out for.
-    ports: (usize, usize),
-    /// Per input: frames the node had taken in but not settled when an incarnation died.
-    lost_in_crash: Vec<u64>,
-    /// The last error line the node logged, for the failure message.
-    last_error: Arc<Mutex<Option<String>>>,
-    /// Error lines already shown, so a node restarted into the same error says it once.
-    shown_errors: Arc<Mutex<std::collections::HashSet<String>>>,
-    stats_sub: Subscriber<Ipc, NodeStats, ()>,
-    /// Latest statistics of the current incarnation.
-    stats: NodeStats,
-    /// Counters carried over from earlier incarnations.
-    carried: summary::Carried,
-    last_status: (Instant, u64),
-    hz: f64,
-}
-
 /// Run `graph` until it completes, fails, is stopped by a signal or reaches a limit.
 pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     stop_requested(); // install the signal handler first
@@ -136,8 +93,7 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
             state: State::Stopped,
             epoch: 0,
             restarts: 0,
-            recent_restarts: VecDeque::new(),
-            consecutive_failures: 0,
+            history: History::default(),
             started: Instant::now(),
             counters,
             ports,
@@ -185,71 +141,6 @@ const TICK: Duration = Duration::from_millis(20);
 const DEAD_NODE_SCAN: Duration = Duration::from_millis(500);
 
 impl Supervisor<'_> {
-    fn spawn(&mut self, i: usize) -> Result<()> {
-        let spec = self.graph.node(&self.procs[i].id).expect("node exists");
-        let p = &mut self.procs[i];
-        let mut cmd = Command::new(&p.exe);
-        cmd.args(&spec.args)
-            .env(node::env::GRAPH, &self.graph_path)
-            .env(node::env::NODE, &p.id)
-            .env(node::env::EPOCH, p.epoch.to_string())
-            .env(node::env::COUNTERS, &p.counters)
-            .env(node::env::SUPERVISED, "1");
-        if let Some(h) = self.graph.host() {
-            cmd.env(node::env::HOST, h);
-        }
-        if let Some(profile) = &self.graph.profile {
-            cmd.env(node::env::PROFILE, profile);
-        }
-        for (k, v) in &spec.env {
-            cmd.env(k, &**v);
-        }
-        if p.is_source
-            && let Some(n) = self.opts.max_frames
-        {
-            cmd.env(node::env::MAX_FRAMES, n.to_string());
-        }
-        let mut child = process::spawn(cmd).with_context(ErrorKind::Io, || {
-            format!("cannot start node {:?} ({})", p.id, p.exe.display())
-        })?;
-        let pid = child.id();
-        for stream in [
-            child
-                .stdout
-                .take()
-                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
-            child
-                .stderr
-                .take()
-                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
-        ]
-        .into_iter()
-        .flatten()
-        {
-            let id = p.id.clone();
-            let (last_error, shown) = (p.last_error.clone(), p.shown_errors.clone());
-            std::thread::spawn(move || {
-                for line in BufReader::new(stream).lines().map_while(|l| l.ok()) {
-                    if let Some(message) = line.trim_start().strip_prefix("ERROR ") {
-                        let message = message.trim().to_string();
-                        *last_error.lock().expect("not poisoned") = Some(message.clone());
-                        // An incarnation restarted into the error its predecessor gave.
-                        if !shown.lock().expect("not poisoned").insert(message) {
-                            continue;
-                        }
-                    }
-                    eprintln!("{id:>12} | {line}");
-                }
-            });
-        }
-        // The child is reaped with wait4 (for its resource accounting), not through `child`.
-        drop(child);
-        p.state = State::Running { pid };
-        p.started = Instant::now();
-        tracing::debug!("started {} (pid {pid}, epoch {})", p.id, p.epoch);
-        Ok(())
-    }
-
     fn supervise(&mut self) -> Outcome {
         let deadline = self.opts.duration.map(|d| self.started + d);
         let mut last_scan = Instant::now();
@@ -334,11 +225,11 @@ impl Supervisor<'_> {
                     let p = &mut self.procs[i];
                     p.epoch += 1;
                     p.restarts += 1;
-                    p.recent_restarts.push_back(now);
+                    p.history.restarted(now);
                     tracing::warn!(
                         "restarting {} (restart {} within {} s; at most {})",
                         p.id,
-                        p.recent_restarts.len(),
+                        p.history.recent(),
                         p.policy.restart_window_s,
                         p.policy.max_restarts
                     );
@@ -360,79 +251,39 @@ impl Supervisor<'_> {
         let p = &mut self.procs[i];
         p.carried.add_process(&reaped);
         p.settle_crash();
-        let ok = reaped.status.success();
-        let configuration = matches!(
-            reaped.status,
-            ExitStatus::Code(code) if ExitClass::of_code(code) == ExitClass::Configuration
-        );
-        let wants_restart = match p.policy.policy {
-            _ if configuration => false,
-            RestartPolicy::Never => false,
-            RestartPolicy::OnFailure => !ok,
-            // A node that finished its stream is not restarted, even under `always`.
-            RestartPolicy::Always => !(ok && (draining || p.stats.finished == 1)),
+        let exit = Exit {
+            status: reaped.status,
+            finished_stream: p.stats.finished == 1,
+            draining,
+            ran_for: p.started.elapsed(),
+            last_error: p.last_error.lock().expect("not poisoned").take(),
         };
-        let error = p.last_error.lock().expect("not poisoned").take();
-        let because = error.map(|e| format!(": {e}")).unwrap_or_default();
-        if !wants_restart {
-            if ok {
+        match p.history.decide(&p.policy, &exit, Instant::now()) {
+            Verdict::Finished => {
                 tracing::info!("{} finished", p.id);
                 p.state = State::Finished;
-                return None;
+                None
             }
-            p.state = State::Failed;
-            let reason = if configuration {
-                format!("configuration error, not restarted{because}")
-            } else {
-                format!(
-                    "{} (restart policy {:?}){because}",
-                    reaped.status, p.policy.policy
-                )
-            };
-            return Some(Outcome::Failed {
-                node: p.id.clone(),
-                reason,
-            });
-        }
-        let window = Duration::from_secs(p.policy.restart_window_s);
-        while p
-            .recent_restarts
-            .front()
-            .is_some_and(|t| t.elapsed() > window)
-        {
-            p.recent_restarts.pop_front();
-        }
-        if p.recent_restarts.len() as u32 >= p.policy.max_restarts {
-            p.state = State::Failed;
-            return Some(Outcome::Failed {
-                node: p.id.clone(),
-                reason: format!(
-                    "{} after {} restarts within {} s (max_restarts reached){because}",
+            Verdict::Fail(reason) => {
+                p.state = State::Failed;
+                Some(Outcome::Failed {
+                    node: p.id.clone(),
+                    reason,
+                })
+            }
+            Verdict::RestartIn(backoff) => {
+                tracing::warn!(
+                    "{} died ({}); restarting in {} ms",
+                    p.id,
                     reaped.status,
-                    p.recent_restarts.len(),
-                    p.policy.restart_window_s
-                ),
-            });
+                    backoff.as_millis()
+                );
+                p.state = State::Restarting {
+                    at: Instant::now() + backoff,
+                };
+                None
+            }
         }
-        // A node that ran for a while before failing starts its backoff afresh.
-        if p.started.elapsed() > Duration::from_secs(30) {
-            p.consecutive_failures = 0;
-        }
-        let backoff = p
-            .policy
-            .backoff_ms
-            .saturating_mul(1u64 << p.consecutive_failures.min(16))
-            .min(p.policy.max_backoff_ms);
-        p.consecutive_failures += 1;
-        tracing::warn!(
-            "{} died ({}); restarting in {backoff} ms",
-            p.id,
-            reaped.status
-        );
-        p.state = State::Restarting {
-            at: Instant::now() + Duration::from_millis(backoff),
-        };
-        None
     }
 
     /// SIGTERM every live node, SIGKILL what is left after the grace period.
@@ -486,178 +337,6 @@ impl Supervisor<'_> {
         self.read_stats();
         transport::cleanup_dead_nodes();
     }
-
-    fn print_status(&mut self) {
-        let elapsed = self.started.elapsed().as_secs_f64();
-        let mut out = format!("── {} t={elapsed:.1}s", self.graph.name());
-        for p in &mut self.procs {
-            let frames = p.carried.frames + p.stats.frames();
-            let (t0, f0) = p.last_status;
-            let dt = t0.elapsed().as_secs_f64();
-            if dt > 0.0 {
-                p.hz = frames.saturating_sub(f0) as f64 / dt;
-            }
-            p.last_status = (Instant::now(), frames);
-            let cpu_ms = p.carried.cpu.as_secs_f64() * 1e3
-                + match p.state {
-                    State::Running { pid } => {
-                        process::live_cpu(pid).map_or(0.0, |c| c.as_secs_f64() * 1e3)
-                    }
-                    _ => 0.0,
-                };
-            let per_frame = if frames > 0 {
-                cpu_ms / frames as f64
-            } else {
-                0.0
-            };
-            let state = match p.state {
-                State::Running { .. } => "running",
-                State::Restarting { .. } => "restarting",
-                State::Finished => "finished",
-                State::Failed => "FAILED",
-                State::Stopped => "stopped",
-            };
-            out.push_str(&format!(
-                "\n  {:<14} {:>8.1} Hz  lat p50 {:>7.2} p99 {:>7.2} ms  drop {:>6}  restarts {}  cpu {:>6.2} ms/frame  {state}",
-                p.id,
-                p.hz,
-                p.stats.latency_p50_ns as f64 / 1e6,
-                p.stats.latency_p99_ns as f64 / 1e6,
-                p.carried.dropped() + p.stats.dropped(),
-                p.restarts,
-                per_frame,
-            ));
-        }
-        eprintln!("{out}");
-    }
-
-    fn summary(&self, outcome: &Outcome) -> Summary {
-        let mut s = Summary::new(self.graph.name(), outcome, self.started.elapsed());
-        for p in &self.procs {
-            s.nodes.insert(
-                p.id.clone(),
-                NodeSummary::new(&p.carried, &p.stats, p.restarts),
-            );
-        }
-        s.edges = self.edges();
-        s
-    }
-
-    /// The accounting of every edge whose two ends this supervisor ran.
-    fn edges(&self) -> Vec<EdgeSummary> {
-        // Each node's counters, read once (a producer feeds several edges).
-        let snapshots: std::collections::HashMap<&str, crate::counters::Snapshot> = self
-            .procs
-            .iter()
-            .filter_map(|p| {
-                let s = Counters::read(&p.counters, p.ports.0, p.ports.1).ok()?;
-                Some((p.id.as_str(), s))
-            })
-            .collect();
-        let mut edges = vec![];
-        for consumer in &self.procs {
-            let spec = self.graph.node(&consumer.id).expect("node exists");
-            let Some(theirs) = snapshots.get(consumer.id.as_str()) else {
-                continue;
-            };
-            for (input, (name, table)) in spec.inputs.iter().enumerate() {
-                let Some((src, out)) = table.0.from.as_ref().and_then(|f| split_port(f)) else {
-                    continue;
-                };
-                let out_index = self
-                    .graph
-                    .node(src)
-                    .and_then(|n| n.outputs.keys().position(|k| k == out));
-                let (Some(out_index), Some(ours)) = (out_index, snapshots.get(src)) else {
-                    continue;
-                };
-                edges.push(EdgeSummary::new(
-                    format!("{src}/{out}"),
-                    format!("{}.{name}", consumer.id),
-                    ours,
-                    out_index,
-                    theirs,
-                    input,
-                    consumer.lost_in_crash[input],
-                ));
-            }
-        }
-        edges
-    }
-}
-
-impl Proc {
-    /// What the dead incarnation held and never settled is lost with it: count it, so the
-    /// next incarnation's counts balance on their own.
-    fn settle_crash(&mut self) {
-        let Ok(snapshot) = Counters::read(&self.counters, self.ports.0, self.ports.1) else {
-            return;
-        };
-        for (port, lost) in self.lost_in_crash.iter_mut().enumerate() {
-            *lost = snapshot.held(port);
-        }
-    }
-}
-
-/// Where the nodes' counters live: shared memory where the system has it.
-fn counters_dir() -> PathBuf {
-    let shm = Path::new("/dev/shm");
-    if shm.is_dir() {
-        shm.to_path_buf()
-    } else {
-        std::env::temp_dir()
-    }
-}
-
-/// The counters file of `node` in a run of the graph whose shared memory is `namespace`.
-pub fn counters_path(namespace: &str, node: &str) -> PathBuf {
-    counters_dir().join(format!("gradeflow.{namespace}.{node}.counters"))
-}
-
-/// Counters files a supervisor of this graph left when it was killed; none can be in use,
-/// since a second supervisor of a running graph is refused.
-fn remove_stale_counters(namespace: &str) -> usize {
-    let prefix = format!("gradeflow.{namespace}.");
-    let Ok(entries) = std::fs::read_dir(counters_dir()) else {
-        return 0;
-    };
-    entries
-        .flatten()
-        .filter(|e| {
-            let name = e.file_name();
-            let name = name.to_string_lossy();
-            name.starts_with(&prefix) && name.ends_with(".counters")
-        })
-        .filter(|e| std::fs::remove_file(e.path()).is_ok())
-        .count()
-}
-
-fn supervisor_node_name(graph: &str) -> String {
-    format!("gradeflow/{graph}/@supervisor")
-}
-
-/// Refuse to start a second instance of a graph on this host: their services would mix.
-fn ensure_not_running(graph: &str) -> Result<()> {
-    let name = supervisor_node_name(graph);
-    let mut running = false;
-    let _ = iceoryx2::node::Node::<Ipc>::list(Config::global_config(), |state| {
-        if let NodeState::Alive(view) = &state
-            && view
-                .details()
-                .as_ref()
-                .is_some_and(|d| d.name().as_str() == name)
-        {
-            running = true;
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    });
-    if running {
-        return Err(Error::configuration(format!(
-            "graph {graph:?} is already running on this host (stop its supervisor first)"
-        )));
-    }
-    Ok(())
 }
 
 /// Consumers before producers, so lossless edges are connected before frames flow.

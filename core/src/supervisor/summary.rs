@@ -1,8 +1,9 @@
 //! The run summary (`gradeflow run --summary FILE`): per node, what it did and what it cost.
 
-use super::Outcome;
 use super::process::Reaped;
-use crate::counters::{InputCount, OutputCount, Snapshot};
+use super::{Outcome, Supervisor};
+use crate::counters::{Counters, InputCount, OutputCount, Snapshot};
+use crate::graph::split_port;
 use crate::stats::NodeStats;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -232,5 +233,61 @@ impl Summary {
             nodes: BTreeMap::new(),
             edges: Vec::new(),
         }
+    }
+}
+
+impl Supervisor<'_> {
+    pub(super) fn summary(&self, outcome: &Outcome) -> Summary {
+        let mut s = Summary::new(self.graph.name(), outcome, self.started.elapsed());
+        for p in &self.procs {
+            s.nodes.insert(
+                p.id.clone(),
+                NodeSummary::new(&p.carried, &p.stats, p.restarts),
+            );
+        }
+        s.edges = self.edges();
+        s
+    }
+
+    /// The accounting of every edge whose two ends this supervisor ran.
+    fn edges(&self) -> Vec<EdgeSummary> {
+        // Each node's counters, read once (a producer feeds several edges).
+        let snapshots: std::collections::HashMap<&str, crate::counters::Snapshot> = self
+            .procs
+            .iter()
+            .filter_map(|p| {
+                let s = Counters::read(&p.counters, p.ports.0, p.ports.1).ok()?;
+                Some((p.id.as_str(), s))
+            })
+            .collect();
+        let mut edges = vec![];
+        for consumer in &self.procs {
+            let spec = self.graph.node(&consumer.id).expect("node exists");
+            let Some(theirs) = snapshots.get(consumer.id.as_str()) else {
+                continue;
+            };
+            for (input, (name, table)) in spec.inputs.iter().enumerate() {
+                let Some((src, out)) = table.0.from.as_ref().and_then(|f| split_port(f)) else {
+                    continue;
+                };
+                let out_index = self
+                    .graph
+                    .node(src)
+                    .and_then(|n| n.outputs.keys().position(|k| k == out));
+                let (Some(out_index), Some(ours)) = (out_index, snapshots.get(src)) else {
+                    continue;
+                };
+                edges.push(EdgeSummary::new(
+                    format!("{src}/{out}"),
+                    format!("{}.{name}", consumer.id),
+                    ours,
+                    out_index,
+                    theirs,
+                    input,
+                    consumer.lost_in_crash[input],
+                ));
+            }
+        }
+        edges
     }
 }
