@@ -220,7 +220,8 @@ fn answer_validate<V>(
         },
     };
     match serde_json::to_string(&answer) {
-        Ok(json) => println!("{json}"),
+        Ok(json) if crate::node::print_answer(&json) => {}
+        Ok(_) => return ExitCode::FAILURE,
         Err(e) => {
             eprintln!("cannot serialise the validation: {e}");
             return ExitCode::FAILURE;

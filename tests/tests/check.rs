@@ -452,6 +452,22 @@ fn nodes_describe_their_contract() {
 }
 
 #[test]
+fn a_reader_that_closes_early_does_not_crash_a_node_answering_contract() {
+    // The reading end is closed before the node writes: every write meets EPIPE.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(bin("gradeflow-tick"))
+        .arg("--contract")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
 fn a_node_started_by_hand_without_a_graph_says_how() {
     let out = Command::new(bin("gradeflow-sink"))
         .env_remove("GRADEFLOW_GRAPH")

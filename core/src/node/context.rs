@@ -51,10 +51,7 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.iter().any(|a| a == "--contract") {
         match serde_json::to_string_pretty(&contract) {
-            Ok(json) => {
-                println!("{json}");
-                return ExitCode::SUCCESS;
-            }
+            Ok(json) => return answer(&json),
             Err(e) => {
                 eprintln!("cannot serialise contract: {e}");
                 return ExitCode::FAILURE;
@@ -62,11 +59,10 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
         }
     }
     if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!(
+        return answer(&format!(
             "{} — {}\n\nusage: {} --graph GRAPH.toml --node ID [--host HOST] [node args]\n       {} --contract",
             contract.kind, contract.summary, contract.kind, contract.kind
-        );
-        return ExitCode::SUCCESS;
+        ));
     }
     crate::logging::init();
     let mut ctx = match NodeContext::from_args(contract, args) {
@@ -88,6 +84,29 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
             std::thread::sleep(STATS_LINGER);
             ExitCode::from(e.exit_class().code())
         }
+    }
+}
+
+/// Print an answer to a query flag on stdout; true once it is written. A reader that
+/// stops early (`--contract | head`) is not an error of the node, unlike `println!`, which
+/// panics on the broken pipe.
+pub(crate) fn print_answer(text: &str) -> bool {
+    use std::io::Write;
+    match writeln!(std::io::stdout().lock(), "{text}") {
+        Ok(()) => true,
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => true,
+        Err(e) => {
+            eprintln!("cannot write to stdout: {e}");
+            false
+        }
+    }
+}
+
+fn answer(text: &str) -> ExitCode {
+    if print_answer(text) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
     }
 }
 

@@ -55,6 +55,7 @@ mod pacing;
 mod producer;
 mod stop;
 
+pub(crate) use context::print_answer;
 pub use context::{NodeContext, run_node};
 pub use input_set::{InputSet, Received};
 pub use inputs::{InputEvent, Inputs};
