@@ -39,6 +39,7 @@ pub struct Drops {
 }
 
 impl Drops {
+    /// Every frame discarded, whatever the reason.
     pub fn total(&self) -> u64 {
         self.stale + self.unmatched + self.expired
     }
@@ -63,14 +64,21 @@ pub struct InputPolicy {
     pub max_age: Option<Duration>,
 }
 
-/// One aligned set: an entry per input, `None` only in partial sets.
+/// One aligned set: an entry per input, `None` only in partial sets (and, from an
+/// [`Aligner::unaligned`], on every input but the one the frame came from).
 #[derive(Debug)]
 pub struct Aligned<T> {
+    /// The frame id every item of the set carries.
     pub frame_id: u64,
+    /// One entry per input, in the order the inputs were given to [`Aligner::new`].
     pub items: Vec<Option<T>>,
+    /// Delivered without some partner under the `partial` policy; the input set's meta then
+    /// carries `PARTIAL_INPUTS`. Never set by an unaligned aligner.
     pub partial: bool,
 }
 
+/// Aligns a node's inputs by frame id: frames go in per input ([`push`](Self::push)), complete
+/// (or, under `partial`, settled) sets come out ([`next`](Self::next)).
 pub struct Aligner<T> {
     queues: Vec<VecDeque<Pending<T>>>,
     inputs: Vec<InputPolicy>,

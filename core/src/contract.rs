@@ -8,11 +8,16 @@ use crate::tensor::DType;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// What a node accepts and produces: its ports and params, printed as JSON for `--contract`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Contract {
+    /// The node kind, by convention its binary's name (`gradeflow-tick`); diagnostics name it.
     pub kind: String,
+    /// One line on what the node does, printed by `--help`.
     pub summary: String,
+    /// The inputs the node reads, each matched by name against its graph entry's inputs.
     pub inputs: Vec<PortContract>,
+    /// The outputs the node publishes, each matched by name against its entry's outputs.
     pub outputs: Vec<PortContract>,
     /// The node accepts inputs with any names (e.g. a sink).
     pub any_inputs: bool,
@@ -20,6 +25,7 @@ pub struct Contract {
     /// recording); their dtypes and shapes are checked at run time.
     #[serde(default)]
     pub any_outputs: bool,
+    /// Every param the node takes; a graph param not listed here is refused.
     pub params: Vec<ParamContract>,
     /// The node checks the files its params name (models, …) when asked `--validate`
     /// ([`crate::entry::run_node_validated`]); `gradeflow check` asks it.
@@ -27,13 +33,16 @@ pub struct Contract {
     pub validates: bool,
 }
 
+/// One input or output of a contract: its name and what it carries.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PortContract {
+    /// The port's name, as the graph entry's `inputs.NAME` / `outputs.NAME` spells it.
     pub name: String,
     /// Accepted or produced element types; `None` means any.
     pub dtype: Option<DTypeSet>,
     /// Shape; `None` means any. Symbols match any extent.
     pub shape: Option<Vec<Dim>>,
+    /// An input that must be connected, or an output that the entry must declare.
     pub required: bool,
     /// The dtype is given by this (string) param.
     pub dtype_param: Option<String>,
@@ -43,25 +52,38 @@ pub struct PortContract {
     pub same_as: Option<String>,
 }
 
+/// The TOML type a param's value must have.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ParamKind {
+    /// A TOML integer.
     Int,
+    /// A TOML float; integers are accepted too.
     Float,
+    /// A TOML boolean.
     Bool,
+    /// A TOML string, optionally one of a fixed set ([`ParamContract::one_of`]).
     String,
+    /// A TOML array; a range bounds every number in it.
     Array,
+    /// A TOML table, read by the node itself.
     Table,
     /// A file that must exist (relative to the graph file), e.g. a model.
     Path,
 }
 
+/// One param of a contract: its name, type, default, range and help.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ParamContract {
+    /// The key under the entry's `params`.
     pub name: String,
+    /// The TOML type the value must have.
     pub kind: ParamKind,
+    /// The graph must set it (it has no default).
     pub required: bool,
+    /// The value used when the graph leaves the param unset, as JSON (`None`: no default).
     pub default: Option<serde_json::Value>,
+    /// What the param means, with its unit; the derive takes it from the field's doc comment.
     pub help: String,
     /// Smallest accepted value of a number, or of every number in an array.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -80,12 +102,14 @@ pub struct ParamContract {
 /// One end of a param's numeric range.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Bound {
+    /// The bound itself.
     pub value: f64,
     /// Whether `value` itself is accepted.
     pub inclusive: bool,
 }
 
 impl Contract {
+    /// A contract of node kind `kind` with no ports or params yet; the builders below add them.
     pub fn new(kind: &str, summary: &str) -> Contract {
         Contract {
             kind: kind.into(),
@@ -99,16 +123,19 @@ impl Contract {
         }
     }
 
+    /// Add an input.
     pub fn input(mut self, port: PortContract) -> Self {
         self.inputs.push(port);
         self
     }
 
+    /// Add an output.
     pub fn output(mut self, port: PortContract) -> Self {
         self.outputs.push(port);
         self
     }
 
+    /// Add a param.
     pub fn param(mut self, param: ParamContract) -> Self {
         self.params.push(param);
         self
@@ -126,12 +153,14 @@ impl Contract {
         self
     }
 
+    /// The param called `name`, if the contract has one.
     pub fn find_param(&self, name: &str) -> Option<&ParamContract> {
         self.params.iter().find(|p| p.name == name)
     }
 }
 
 impl PortContract {
+    /// A required port of any dtype and shape; the builders below narrow it.
     pub fn new(name: &str) -> PortContract {
         PortContract {
             name: name.into(),
@@ -144,36 +173,45 @@ impl PortContract {
         }
     }
 
+    /// Accept (or produce) only `d`.
     pub fn dtype(mut self, d: DType) -> Self {
         self.dtype = Some(DTypeSet::One(d));
         self
     }
 
+    /// Accept any of the dtypes `d`.
     pub fn dtypes(mut self, d: &[DType]) -> Self {
         self.dtype = Some(DTypeSet::Any(d.to_vec()));
         self
     }
 
+    /// Accept only this shape (symbols match any extent, consistently within the node).
     pub fn shape(mut self, dims: Vec<Dim>) -> Self {
         self.shape = Some(dims);
         self
     }
 
+    /// An input that may be left unconnected, or an output the entry need not declare.
     pub fn optional(mut self) -> Self {
         self.required = false;
         self
     }
 
+    /// The output's dtype is the string param `param` (the entry's declared dtype must equal
+    /// it).
     pub fn dtype_from_param(mut self, param: &str) -> Self {
         self.dtype_param = Some(param.into());
         self
     }
 
+    /// The output's shape is the integer array param `param` (the declared shape must equal
+    /// it).
     pub fn shape_from_param(mut self, param: &str) -> Self {
         self.shape_param = Some(param.into());
         self
     }
 
+    /// The output has the dtype and shape of input `input` (which its declaration must equal).
     pub fn same_as(mut self, input: &str) -> Self {
         self.same_as = Some(input.into());
         self
@@ -195,38 +233,49 @@ impl ParamContract {
             one_of: vec![],
         }
     }
+    /// An integer param.
     pub fn int(name: &str) -> Self {
         Self::of(name, ParamKind::Int)
     }
+    /// A float param (an integer value is accepted too).
     pub fn float(name: &str) -> Self {
         Self::of(name, ParamKind::Float)
     }
+    /// A boolean param.
     pub fn bool(name: &str) -> Self {
         Self::of(name, ParamKind::Bool)
     }
+    /// A string param.
     pub fn string(name: &str) -> Self {
         Self::of(name, ParamKind::String)
     }
+    /// An array param.
     pub fn array(name: &str) -> Self {
         Self::of(name, ParamKind::Array)
     }
+    /// A table param.
     pub fn table(name: &str) -> Self {
         Self::of(name, ParamKind::Table)
     }
+    /// A path param: a file, relative to the graph file, that `gradeflow check` requires to exist.
     pub fn path(name: &str) -> Self {
         Self::of(name, ParamKind::Path)
     }
 
+    /// The graph must set this param.
     pub fn required(mut self) -> Self {
         self.required = true;
         self
     }
 
+    /// The value used when the graph leaves the param unset (a value that does not serialise
+    /// leaves it without one).
     pub fn default(mut self, v: impl Serialize) -> Self {
         self.default = serde_json::to_value(v).ok();
         self
     }
 
+    /// What the param means, with its unit (`--contract` prints it; diagnostics quote it).
     pub fn help(mut self, h: &str) -> Self {
         self.help = h.into();
         self
@@ -367,6 +416,7 @@ pub struct Refusal {
     /// The offending key within the node's entry (`params.model`, `inputs.guidance`), so
     /// `gradeflow check` can point at its line; `None` for the entry as a whole.
     pub key: Option<String>,
+    /// Why, in words; `Display` prefixes the key.
     pub message: String,
 }
 
@@ -382,6 +432,7 @@ impl std::fmt::Display for Refusal {
 impl std::error::Error for Refusal {}
 
 impl Refusal {
+    /// A refusal of param `name` (key `params.NAME`).
     pub fn param(name: &str, message: impl Into<String>) -> Refusal {
         Refusal {
             key: Some(format!("params.{name}")),
@@ -389,6 +440,7 @@ impl Refusal {
         }
     }
 
+    /// A refusal of input `name` (key `inputs.NAME`).
     pub fn input(name: &str, message: impl Into<String>) -> Refusal {
         Refusal {
             key: Some(format!("inputs.{name}")),
@@ -396,6 +448,7 @@ impl Refusal {
         }
     }
 
+    /// A refusal of output `name` (key `outputs.NAME`).
     pub fn output(name: &str, message: impl Into<String>) -> Refusal {
         Refusal {
             key: Some(format!("outputs.{name}")),
@@ -407,7 +460,9 @@ impl Refusal {
 /// One tensor inside a port's flat tensor, which several named tensors are packed into.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Part {
+    /// The tensor's name (a model input or output).
     pub name: String,
+    /// Its shape; its elements follow the previous part's in the flat tensor.
     pub shape: Vec<usize>,
 }
 
@@ -421,6 +476,7 @@ impl std::fmt::Display for Part {
 /// on its ports, which `gradeflow check` compares across every edge.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Validation {
+    /// Why the node refuses its entry, if it does.
     pub refusal: Option<Refusal>,
     /// Input name → the parts the node splits it into, in order.
     #[serde(default)]

@@ -8,8 +8,11 @@
 //! stopped and learns the frame id it must resume after. A node started by hand, with no
 //! file, counts in its own memory.
 //!
+//! In the crate, the SDK writes the counters and the supervisor reads them. The module is
+//! public for the cross-process tests (`tests/tests/chaos.rs`), which read a node's file.
+//!
 //! Layout (native-endian u64 words): magic, version, input count, output count, then one
-//! block of [`WORDS`] words per output and per input, in the order of the node's entry in
+//! block of `WORDS` (8) words per output and per input, in the order of the node's entry in
 //! the graph file (outputs, then inputs, each sorted by name, connected or not).
 
 use crate::error::{Context, Error, ErrorKind, Result};
@@ -72,15 +75,19 @@ pub struct Counters {
 /// The per-port totals the file held when it was read.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Snapshot {
+    /// One block per output, indexed by [`OutputCount`], in the entry's output order (by name).
     pub outputs: Vec<[u64; WORDS]>,
+    /// One block per input, indexed by [`InputCount`], in the entry's input order (by name).
     pub inputs: Vec<[u64; WORDS]>,
 }
 
 impl Snapshot {
+    /// What output `port` counted; 0 for a port the file does not have.
     pub fn output(&self, port: usize, what: OutputCount) -> u64 {
         self.outputs.get(port).map_or(0, |b| b[what as usize])
     }
 
+    /// What input `port` counted; 0 for a port the file does not have.
     pub fn input(&self, port: usize, what: InputCount) -> u64 {
         self.inputs.get(port).map_or(0, |b| b[what as usize])
     }
@@ -189,20 +196,25 @@ impl Counters {
         self.word(HEADER_WORDS + WORDS * (self.outputs + port) + what as usize)
     }
 
+    /// Add `n` to what output `port` counts (a relaxed atomic add, visible to the supervisor).
     pub fn add_output(&self, port: usize, what: OutputCount, n: u64) {
         self.output_word(port, what).fetch_add(n, Ordering::Relaxed);
     }
 
+    /// Overwrite a gauge of output `port` ([`OutputCount::NextFrameId`],
+    /// [`OutputCount::LastAcqNs`]).
     pub fn set_output(&self, port: usize, what: OutputCount, v: u64) {
         self.output_word(port, what).store(v, Ordering::Relaxed);
     }
 
+    /// Add `n` to what input `port` counts (nothing is written for `n == 0`).
     pub fn add_input(&self, port: usize, what: InputCount, n: u64) {
         if n > 0 {
             self.input_word(port, what).fetch_add(n, Ordering::Relaxed);
         }
     }
 
+    /// Every port's counts now, word by word (each word read atomically, the set not at once).
     pub fn snapshot(&self) -> Snapshot {
         let block = |start: usize| {
             let mut b = [0u64; WORDS];

@@ -25,6 +25,8 @@ pub struct NodeEntry<'g> {
 }
 
 impl<'g> NodeEntry<'g> {
+    /// The entry `spec` of `graph`, read against the node's `contract` (whose defaults fill
+    /// params the graph leaves unset).
     pub fn new(graph: &'g Graph, spec: &'g NodeSpec, contract: &'g Contract) -> Self {
         NodeEntry {
             graph,
@@ -34,10 +36,12 @@ impl<'g> NodeEntry<'g> {
         }
     }
 
+    /// The whole graph the entry belongs to, for a hook that needs more than its own entry.
     pub fn graph(&self) -> &'g Graph {
         self.graph
     }
 
+    /// The node's entry as the graph file gives it (params, inputs, outputs).
     pub fn spec(&self) -> &'g NodeSpec {
         self.spec
     }

@@ -13,6 +13,8 @@
 //! - [`counters`]: exact per-port frame accounting that survives a node's death.
 //! - [`wire`]: the tensor message as bytes, for recordings and links between hosts.
 
+#![warn(missing_docs)]
+
 pub mod align;
 pub mod contract;
 pub mod counters;

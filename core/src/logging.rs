@@ -5,6 +5,7 @@
 
 use tracing_subscriber::EnvFilter;
 
+/// Install the subscriber for this process; a second call (a subscriber already set) does nothing.
 pub fn init() {
     let filter =
         EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn"));

@@ -7,7 +7,9 @@ use iceoryx2::prelude::ZeroCopySend;
 #[repr(C)]
 #[type_name("gradeflow.NodeStats.v2")]
 pub struct NodeStats {
+    /// Process id of the node incarnation.
     pub pid: u32,
+    /// Restart epoch of the incarnation (0 for the first start, then one more per restart).
     pub epoch: u32,
     /// Input sets delivered to the node.
     pub frames_in: u64,
@@ -27,19 +29,26 @@ pub struct NodeStats {
     pub dropped_remote: u64,
     /// Older than an input's age bound (`max_age_ms`) before it could be delivered.
     pub dropped_expired: u64,
-    /// Acquisition-to-publish latency of this node's outputs (for sinks: to receive).
+    /// Median acquisition-to-publish latency of this node's outputs (for sinks: to
+    /// receive), ns.
     pub latency_p50_ns: u64,
+    /// 99th percentile of the same latency, ns.
     pub latency_p99_ns: u64,
+    /// Largest such latency seen, ns.
     pub latency_max_ns: u64,
-    /// Times of the first and last frame, for the node's own rate.
+    /// When the node handled its first frame, ns since the UNIX epoch (0: none yet); with
+    /// `last_frame_ns`, the node's own rate.
     pub first_frame_ns: u64,
+    /// When the node handled its latest frame, ns since the UNIX epoch.
     pub last_frame_ns: u64,
     /// 1 once the node has sent end-of-stream on all its outputs.
     pub finished: u32,
+    /// Always 0; pads the record to a multiple of 8 bytes.
     pub reserved: u32,
 }
 
 impl NodeStats {
+    /// Frames discarded for any reason: the sum of the `dropped_*` counters.
     pub fn dropped(&self) -> u64 {
         self.dropped_overflow
             + self.dropped_stale
@@ -73,10 +82,12 @@ impl Default for Latency {
 }
 
 impl Latency {
+    /// Record one latency in ns (clamped to the histogram's 1 µs .. 1 h range).
     pub fn record(&mut self, ns: u64) {
         self.0.saturating_record(ns.max(1_000));
     }
 
+    /// Write the p50, p99 and max into `s` (left as they are while nothing was recorded).
     pub fn fill(&self, s: &mut NodeStats) {
         if !self.0.is_empty() {
             s.latency_p50_ns = self.0.value_at_quantile(0.50);

@@ -18,15 +18,25 @@ pub const MAX_PAYLOAD_BYTES: usize = 1 << 32;
 /// Why a shape cannot be a sample's payload.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PayloadSizeError {
+    /// The byte count does not fit a `usize`.
     #[error("{dims:?} × {dtype} overflows a byte count")]
-    Overflow { dims: Vec<u64>, dtype: DType },
+    Overflow {
+        /// The shape's extents.
+        dims: Vec<u64>,
+        /// The element type.
+        dtype: DType,
+    },
+    /// The payload would exceed [`MAX_PAYLOAD_BYTES`].
     #[error(
         "{dims:?} × {dtype} is {bytes} bytes, more than the {max} a sample may hold",
         max = MAX_PAYLOAD_BYTES
     )]
     TooLarge {
+        /// The shape's extents.
         dims: Vec<u64>,
+        /// The element type.
         dtype: DType,
+        /// The payload's size in bytes.
         bytes: usize,
     },
 }
@@ -48,19 +58,28 @@ pub mod flags {
 #[serde(rename_all = "lowercase")]
 #[repr(u8)]
 pub enum DType {
+    /// `u8`: unsigned 8-bit integer (header code 1).
     U8 = 1,
+    /// `u16`: unsigned 16-bit integer (code 2).
     U16 = 2,
+    /// `i16`: signed 16-bit integer (code 3), e.g. raw ADC samples.
     I16 = 3,
+    /// `i32`: signed 32-bit integer (code 4).
     I32 = 4,
+    /// `u32`: unsigned 32-bit integer (code 5).
     U32 = 5,
+    /// `u64`: unsigned 64-bit integer (code 6), e.g. the tick node's frame counter.
     U64 = 6,
+    /// `f32`: IEEE 754 single precision (code 7).
     F32 = 7,
+    /// `f64`: IEEE 754 double precision (code 8).
     F64 = 8,
-    /// Complex f32, interleaved (re, im), as `num_complex::Complex32`.
+    /// `c32`: complex f32, interleaved (re, im), as `num_complex::Complex32` (code 9).
     C32 = 9,
 }
 
 impl DType {
+    /// Every dtype, in code order.
     pub const ALL: [DType; 9] = [
         DType::U8,
         DType::U16,
@@ -104,6 +123,7 @@ impl DType {
         }
     }
 
+    /// The name graph files and contracts spell it with (`"f32"`).
     pub fn name(self) -> &'static str {
         match self {
             DType::U8 => "u8",
@@ -118,10 +138,12 @@ impl DType {
         }
     }
 
+    /// The dtype of a header's `dtype` byte; `None` for a code no dtype has.
     pub fn from_code(code: u8) -> Option<DType> {
         DType::ALL.into_iter().find(|d| *d as u8 == code)
     }
 
+    /// The dtype [`DType::name`] spells `name`; `None` for an unknown name.
     pub fn from_name(name: &str) -> Option<DType> {
         DType::ALL.into_iter().find(|d| d.name() == name)
     }
@@ -135,6 +157,7 @@ impl fmt::Display for DType {
 
 /// Rust element types that a tensor payload can be viewed as.
 pub trait Element: bytemuck::Pod {
+    /// The dtype whose elements have this type's size and layout.
     const DTYPE: DType;
 }
 
@@ -152,9 +175,11 @@ element!(u8 => U8, u16 => U16, i16 => I16, i32 => I32, u32 => U32, u64 => U64, f
 #[repr(C)]
 #[type_name("gradeflow.TensorHeader.v1")]
 pub struct TensorHeader {
+    /// Layout version, [`HEADER_VERSION`] when written; consumers refuse another.
     pub version: u16,
     /// [`DType`] code.
     pub dtype: u8,
+    /// Number of dimensions, at most [`MAX_RANK`].
     pub rank: u8,
     /// Bit set of [`flags`].
     pub flags: u32,
@@ -164,12 +189,13 @@ pub struct TensorHeader {
     pub frame_id: u64,
     /// Per-output publish counter of this producer incarnation: gaps are lost samples.
     pub seq: u64,
-    /// When the source frame was acquired.
+    /// When the source frame was acquired, ns since the UNIX epoch.
     pub acq_time_ns: u64,
-    /// When this tensor was published.
+    /// When this tensor was published, ns since the UNIX epoch.
     pub pub_time_ns: u64,
     /// Restart epoch of the producing process (0 for its first start).
     pub epoch: u32,
+    /// Always 0; keeps the header unpadded at 96 bytes.
     pub reserved: u32,
 }
 
@@ -196,10 +222,12 @@ impl TensorHeader {
         })
     }
 
+    /// The header's dtype; `None` when its code names none (a corrupt or foreign header).
     pub fn dtype(&self) -> Option<DType> {
         DType::from_code(self.dtype)
     }
 
+    /// The extents of the `rank` dimensions (at most [`MAX_RANK`], even in a corrupt header).
     pub fn shape(&self) -> &[u64] {
         &self.shape[..usize::from(self.rank).min(MAX_RANK)]
     }
@@ -215,6 +243,7 @@ impl TensorHeader {
         self.dtype()?.payload_bytes(self.shape()).ok()
     }
 
+    /// Whether the header carries [`flags::END_OF_STREAM`]: no frames follow on its output.
     pub fn is_end_of_stream(&self) -> bool {
         self.flags & flags::END_OF_STREAM != 0
     }

@@ -15,8 +15,11 @@ use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
+/// The iceoryx2 service flavour of every gradeflow port: inter-process, over shared memory.
 pub type Ipc = ipc::Service;
+/// Publisher of a tensor output: a byte-slice payload with a [`TensorHeader`] user header.
 pub type TensorPublisher = Publisher<Ipc, [u8], TensorHeader>;
+/// Subscriber of a tensor output, the consumer half of [`TensorPublisher`].
 pub type TensorSubscriber = Subscriber<Ipc, [u8], TensorHeader>;
 
 /// Subscribers an output admits beyond its graph consumers: monitors, bridges, benchmarks.
@@ -26,14 +29,20 @@ const MAX_PUBLISHERS: usize = 2;
 /// Initial segment for outputs with a symbolic shape and no `max_bytes`; it grows by powers of two.
 const DYNAMIC_INITIAL_BYTES: usize = 4096;
 
+/// The service of output `output` of `node`: `gradeflow/<graph>/<node>/<output>`, where `graph`
+/// is the graph's shared-memory namespace ([`Graph::shm_namespace`]).
 pub fn data_service_name(graph: &str, node: &str, output: &str) -> String {
     format!("gradeflow/{graph}/{node}/{output}")
 }
 
+/// The service a node publishes its [`NodeStats`](crate::stats::NodeStats) on:
+/// `gradeflow/<graph>/@stats/<node>`.
 pub fn stats_service_name(graph: &str, node: &str) -> String {
     format!("gradeflow/{graph}/@stats/{node}")
 }
 
+/// The iceoryx2 node name the process of graph node `node` runs as:
+/// `gradeflow/<graph>/<node>`.
 pub fn iox_node_name(graph: &str, node: &str) -> String {
     format!("gradeflow/{graph}/{node}")
 }
@@ -44,6 +53,7 @@ fn service_name(s: &str) -> Result<ServiceName> {
     })
 }
 
+/// An iceoryx2 node named `name`, which every port of this process is opened through.
 pub fn create_iox_node(name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
     let node_name = NodeName::new(name).with_context(ErrorKind::Transport, || {
         format!("invalid node name {name:?}")
@@ -57,12 +67,19 @@ pub fn create_iox_node(name: &str) -> Result<iceoryx2::node::Node<Ipc>> {
 /// Settings of one output's services, derived from the graph.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct EdgeConfig {
+    /// Name of the output's data and event services ([`data_service_name`]).
     pub service: String,
+    /// Subscribers the service admits: the graph consumers plus [`SPARE_SUBSCRIBERS`].
     pub max_subscribers: usize,
+    /// Queue capacity of each subscriber: the largest `queue` of the output's consumers, at
+    /// least 1.
     pub buffer: usize,
+    /// Samples a subscriber may hold at once: `buffer`, plus 2 that alignment keeps while it
+    /// waits for partner frames.
     pub borrowed: usize,
     /// Latest-only ring (true) or lossless back-pressure (false).
     pub safe_overflow: bool,
+    /// iceoryx2 nodes that may open the services: consumers, spares, publishers and 2 more.
     pub max_nodes: usize,
     /// Bytes per sample the segment is sized for.
     pub max_bytes: usize,
@@ -170,10 +187,12 @@ pub const HELLO_EVENT: EventId = EventId::new(255);
 /// Graph consumers one output may have (event ids 1–127 and 128–254).
 pub const MAX_CONSUMERS: usize = 127;
 
+/// The event id with which graph consumer `consumer_index` acknowledges end-of-stream.
 pub fn ack_event(consumer_index: usize) -> EventId {
     EventId::new(1 + consumer_index)
 }
 
+/// The event id with which graph consumer `consumer_index` answers a producer's [`HELLO_EVENT`].
 pub fn connected_event(consumer_index: usize) -> EventId {
     EventId::new(1 + MAX_CONSUMERS + consumer_index)
 }
@@ -185,10 +204,14 @@ const LATEST_SUBSCRIBER: &str = "latest";
 
 /// Producer side of an output.
 pub struct ProducerPort {
+    /// The settings the port was opened with.
     pub config: EdgeConfig,
+    /// The publish-subscribe service, kept to list its subscribers.
     pub service:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], TensorHeader>,
+    /// Publishes the output's samples, loaned and written in place.
     pub publisher: TensorPublisher,
+    /// Announces new data (event 0) and [`HELLO_EVENT`] on the output's event service.
     pub notifier: Notifier<Ipc>,
     /// Receives the consumers' end-of-stream acknowledgements.
     pub acks: Listener<Ipc>,
@@ -285,8 +308,11 @@ impl ProducerPort {
 
 /// Consumer side of an edge.
 pub struct ConsumerPort {
+    /// The settings the port was opened with.
     pub config: EdgeConfig,
+    /// Receives the producer's samples.
     pub subscriber: TensorSubscriber,
+    /// Wakes the consumer on the producer's events (data, hello).
     pub listener: Listener<Ipc>,
     /// For graph consumers: a notifier to answer the producer, and this consumer's index.
     pub ack: Option<(Notifier<Ipc>, usize)>,

@@ -5,6 +5,7 @@
 
 use crate::tensor::{HEADER_VERSION, MAX_RANK, TensorHeader};
 
+/// Bytes of the encoded header, which precede the payload.
 pub const HEADER_BYTES: usize = 96;
 /// The layout, for readers outside gradeflow (it is also the MCAP channel schema).
 pub const FORMAT_DOC: &str = include_str!("wire_format.txt");

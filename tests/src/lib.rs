@@ -4,6 +4,8 @@
 //! The binaries must be built first (`cargo build --release --workspace`), which the
 //! README's test command does.
 
+#![warn(missing_docs)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -60,11 +62,14 @@ pub fn unique_name(prefix: &str) -> String {
 
 /// A scratch directory holding a graph file; `{name}` and `{dir}` in the text are replaced.
 pub struct Scratch {
+    /// The directory, removed when the scratch is dropped.
     pub dir: tempfile::TempDir,
+    /// The graph name to use ([`unique_name`]), which `{name}` stands for.
     pub name: String,
 }
 
 impl Scratch {
+    /// A fresh directory and a graph name starting with `prefix`.
     pub fn new(prefix: &str) -> Scratch {
         Scratch {
             dir: tempfile::tempdir().expect("tempdir"),
@@ -72,10 +77,13 @@ impl Scratch {
         }
     }
 
+    /// `file` inside the scratch directory.
     pub fn path(&self, file: &str) -> PathBuf {
         self.dir.path().join(file)
     }
 
+    /// Write `text` as `graph.toml` in the directory, with `{name}` and `{dir}` replaced, and
+    /// return its path.
     pub fn graph(&self, text: &str) -> PathBuf {
         let text = text
             .replace("{name}", &self.name)
@@ -85,6 +93,8 @@ impl Scratch {
         path
     }
 
+    /// Parse `file` in the scratch directory as JSON (a summary, a sink's report), panicking
+    /// when it is missing or malformed.
     pub fn json(&self, file: &str) -> serde_json::Value {
         let text = std::fs::read_to_string(self.path(file))
             .unwrap_or_else(|e| panic!("cannot read {file}: {e}"));
@@ -125,6 +135,7 @@ pub fn wait_for(child: &mut Child, timeout: Duration) -> std::process::ExitStatu
     }
 }
 
+/// What [`start_run`] logged so far (`run.log`; empty before it exists).
 pub fn log(s: &Scratch) -> String {
     std::fs::read_to_string(s.path("run.log")).unwrap_or_default()
 }

@@ -3,6 +3,8 @@
 //! the field's type, default, range, help from the doc comment) and the one call that reads
 //! them all. See `gradeflow_core::params` for the attributes.
 
+#![warn(missing_docs)]
+
 mod field;
 
 use field::{Field, Reading};
@@ -11,6 +13,11 @@ use quote::{quote, quote_spanned};
 use syn::spanned::Spanned;
 use syn::{Data, DeriveInput, Fields, parse_macro_input};
 
+/// Derive `gradeflow_core::params::Params` for a struct with named fields: one param per field,
+/// shaped by its `#[param(...)]` attribute (`default`, `min`, `max`, `above`, `below`,
+/// `allow_non_finite`, `one_of`, `path`, `need_not_exist`, `name`, `help`), its help taken from
+/// the doc comment. An unknown attribute, or a struct without named fields, is a compile
+/// error at its span. See `gradeflow_core::params` for what each attribute means.
 #[proc_macro_derive(Params, attributes(param))]
 pub fn derive_params(input: TokenStream) -> TokenStream {
     let input = parse_macro_input!(input as DeriveInput);

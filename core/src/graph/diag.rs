@@ -4,20 +4,27 @@ use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+/// Whether a diagnostic fails the check (`Error`) or is only printed (`Warning`).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Severity {
+    /// The graph is refused: loading, `gradeflow check` and `gradeflow run` fail.
     Error,
+    /// Reported, but the graph still loads and runs.
     Warning,
 }
 
+/// One problem in a graph file, printed as ``file:line:column: error: `key`: message``.
 #[derive(Debug, Clone)]
 pub struct Diagnostic {
+    /// Whether the problem refuses the graph.
     pub severity: Severity,
+    /// The graph file the problem is in.
     pub file: PathBuf,
     /// 1-based line and column; `None` for a value no file spells (set by the edit API).
     pub position: Option<(usize, usize)>,
     /// Dotted path of the offending key, e.g. `node.fft.inputs.frame`.
     pub key: String,
+    /// What is wrong, without the location (which `Display` prefixes).
     pub message: String,
 }
 
@@ -40,10 +47,12 @@ impl fmt::Display for Diagnostic {
 pub struct Diagnostics(pub Vec<Diagnostic>);
 
 impl Diagnostics {
+    /// The diagnostics that refuse the graph, warnings left out.
     pub fn errors(&self) -> impl Iterator<Item = &Diagnostic> {
         self.0.iter().filter(|d| d.severity == Severity::Error)
     }
 
+    /// Whether any diagnostic refuses the graph.
     pub fn has_errors(&self) -> bool {
         self.errors().next().is_some()
     }
@@ -67,10 +76,12 @@ impl std::error::Error for Diagnostics {}
 pub struct Reporter<'a> {
     file: &'a Path,
     source: &'a str,
+    /// What has been reported so far, in order.
     pub out: Diagnostics,
 }
 
 impl<'a> Reporter<'a> {
+    /// A reporter for `source`, the text of graph file `file`.
     pub fn new(file: &'a Path, source: &'a str) -> Self {
         Reporter {
             file,
@@ -79,6 +90,7 @@ impl<'a> Reporter<'a> {
         }
     }
 
+    /// Report an error at `span` (a byte range of the source; `None` for an edited value).
     pub fn error(
         &mut self,
         span: impl Into<Option<Range<usize>>>,
@@ -88,6 +100,7 @@ impl<'a> Reporter<'a> {
         self.push(Severity::Error, span.into(), key.into(), message.into());
     }
 
+    /// Report a warning at `span` (a byte range of the source; `None` for an edited value).
     pub fn warning(
         &mut self,
         span: impl Into<Option<Range<usize>>>,

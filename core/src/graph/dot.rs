@@ -6,6 +6,7 @@ use super::spec::shape_to_string;
 use super::{Graph, Overflow, split_port};
 use std::fmt::Write;
 
+/// The graph as a DOT document (`gradeflow graph`): latest-only edges are dashed.
 pub fn to_dot(graph: &Graph) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "digraph {:?} {{", graph.name());

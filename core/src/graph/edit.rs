@@ -11,33 +11,48 @@ use super::{Graph, GraphError, Located, split_port};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+/// Why an edit was refused; the graph is left as it was.
 #[derive(Debug, thiserror::Error)]
 pub enum EditError {
+    /// [`Graph::add_node`] with an id the graph already has.
     #[error("the graph already has a node {0:?}")]
     DuplicateNode(String),
+    /// No node has this id.
     #[error("the graph has no node {0:?}")]
     UnknownNode(String),
+    /// A port reference that is not `node/output`.
     #[error("{0:?} is not `node/output`")]
     BadPort(String),
+    /// The `node/output` reference names no declared output.
     #[error("the graph has no output {0:?}")]
     UnknownOutput(String),
+    /// Params that do not serialise to a TOML table ([`Graph::set_params`]).
     #[error("param {key:?} of node {node:?}: {message}")]
     Param {
+        /// The node whose params were being set.
         node: String,
+        /// The key that failed (`params` for the whole table).
         key: String,
+        /// What serialising them failed with.
         message: String,
     },
 }
 
+/// Why [`Graph::derive`] failed.
 #[derive(Debug, thiserror::Error)]
 pub enum DeriveError {
+    /// The derived file could not be written.
     #[error("cannot write the derived graph {}: {source}", path.display())]
     Write {
+        /// The file that was being written.
         path: PathBuf,
+        /// What writing it failed with.
         source: std::io::Error,
     },
+    /// The edited graph does not serialise to TOML.
     #[error("cannot write the derived graph: {0}")]
     Serialize(#[from] toml::ser::Error),
+    /// The derived file was written but does not load: the edits made an invalid graph.
     #[error(transparent)]
     Invalid(#[from] GraphError),
 }
@@ -68,6 +83,7 @@ impl Graph {
         self.edited();
     }
 
+    /// The node with this id, to edit in place.
     pub fn node_mut(&mut self, id: &str) -> Result<&mut NodeSpec, EditError> {
         let i = self
             .position(id)
@@ -197,6 +213,7 @@ impl Drop for DerivedFile {
 }
 
 impl DerivedGraph {
+    /// The derived graph file, which is removed when this is dropped.
     pub fn path(&self) -> &Path {
         &self.graph.path
     }

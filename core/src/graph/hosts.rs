@@ -17,9 +17,13 @@ use super::spec::{NodeSpec, RestartPolicy, RestartSpec};
 use super::{Graph, split_port};
 use std::collections::BTreeMap;
 
+/// Id of the export node a host's view adds (it serves this host's outputs that other hosts read).
 pub const EXPORT_NODE: &str = "@export";
+/// Id of the import node a host's view adds (it publishes the remote outputs this host reads).
 pub const IMPORT_NODE: &str = "@import";
+/// Binary the export node runs.
 pub const EXPORT_EXEC: &str = "gradeflow-bridge";
+/// Binary the import node runs.
 pub const IMPORT_EXEC: &str = "gradeflow-bridge-import";
 
 impl Graph {

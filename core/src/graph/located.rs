@@ -6,6 +6,7 @@
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::ops::{Deref, DerefMut, Range};
 
+/// A graph value with the byte span of the file text that spells it; derefs to the value.
 #[derive(Clone, Default)]
 pub struct Located<T> {
     value: T,
@@ -23,6 +24,7 @@ impl<T> Located<T> {
         self.span.clone()
     }
 
+    /// The value, without its span.
     pub fn into_inner(self) -> T {
         self.value
     }

@@ -24,13 +24,18 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+/// Why a graph file could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum GraphError {
+    /// The file could not be read.
     #[error("cannot read graph file {}: {source}", path.display())]
     Io {
+        /// The graph file as given.
         path: PathBuf,
+        /// What reading it failed with.
         source: std::io::Error,
     },
+    /// The file was read but refused: every error found, with its line and key.
     #[error("{0}")]
     Invalid(Diagnostics),
 }
@@ -38,8 +43,11 @@ pub enum GraphError {
 /// A parsed graph file whose structure has been validated.
 #[derive(Debug, Clone)]
 pub struct Graph {
+    /// The graph file; relative paths in it ([`Graph::dir`]) resolve against its directory.
     pub path: PathBuf,
+    /// The file's text, which diagnostics point into.
     pub source: String,
+    /// The file as data; the edit API ([`edit`]) changes it in place.
     pub spec: GraphSpec,
     /// Warnings found while loading (errors make loading fail).
     pub warnings: Diagnostics,
@@ -54,12 +62,16 @@ pub struct Graph {
 
 /// One consumer of an output: the node, its input name, and the input's settings.
 pub struct Consumer<'g> {
+    /// The consuming node.
     pub node: &'g NodeSpec,
+    /// The input of that node the output is connected to.
     pub input: &'g str,
+    /// That input's queue, overflow, dtype and shape keys.
     pub spec: &'g InputTable,
 }
 
 impl Graph {
+    /// Read, parse and check the structure of the graph file at `path` ([`Graph::parse`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Graph, GraphError> {
         let path = path.as_ref();
         let source = std::fs::read_to_string(path).map_err(|source| GraphError::Io {
@@ -90,6 +102,7 @@ impl Graph {
         Ok(graph)
     }
 
+    /// The graph's name (`[graph] name`), which namespaces its shared-memory services.
     pub fn name(&self) -> &str {
         &self.spec.graph.name
     }
@@ -102,6 +115,7 @@ impl Graph {
             .unwrap_or(Path::new("."))
     }
 
+    /// Every node, in the file's `[[node]]` order.
     pub fn nodes(&self) -> impl Iterator<Item = &NodeSpec> {
         self.spec.node.iter().map(|n| &**n)
     }
@@ -123,6 +137,7 @@ impl Graph {
         index.get(id).copied()
     }
 
+    /// Output `output` of node `node`, as the graph declares it.
     pub fn output(&self, node: &str, output: &str) -> Option<&OutputSpec> {
         self.node(node)?.outputs.get(output).map(|o| &**o)
     }

@@ -4,7 +4,7 @@
 use super::Graph;
 
 impl Graph {
-    /// The graph with profile `name` applied to every input ([`spec::ProfileSpec`]).
+    /// The graph with profile `name` applied to every input ([`super::spec::ProfileSpec`]).
     pub fn with_profile(mut self, name: &str) -> Result<Graph, String> {
         let Some(profile) = self
             .spec

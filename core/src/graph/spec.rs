@@ -8,16 +8,21 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
 
+/// The whole graph file: `[graph]`, `[hosts]`, `[[node]]` and `[profile.NAME]`.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphSpec {
+    /// `[graph]`: the graph's name and defaults (required).
     pub graph: Located<GraphMeta>,
-    /// Machines of a graph split across hosts (none: everything runs on this one).
+    /// `[hosts.NAME]`: machines of a graph split across hosts (default none: everything runs
+    /// on this one).
     #[serde(default)]
     pub hosts: BTreeMap<String, Located<HostSpec>>,
+    /// `[[node]]`: every node, in file order (default none).
     #[serde(default)]
     pub node: Vec<Located<NodeSpec>>,
-    /// Named delivery profiles (`gradeflow run --profile NAME`), like ROS 2's QoS presets.
+    /// `[profile.NAME]`: named delivery profiles (`gradeflow run --profile NAME`), like ROS 2's
+    /// QoS presets (default none).
     #[serde(default)]
     pub profile: BTreeMap<String, Located<ProfileSpec>>,
 }
@@ -29,15 +34,20 @@ pub struct GraphSpec {
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProfileSpec {
+    /// `description`: free text for the reader (default empty); nothing interprets it.
     #[serde(default)]
     pub description: String,
+    /// `queue`: replaces every input's `queue`, in frames (default unset: each keeps its own).
     #[serde(default)]
     pub queue: Option<usize>,
+    /// `overflow`: replaces every input's `overflow` (default unset).
     #[serde(default)]
     pub overflow: Option<Overflow>,
+    /// `max_age_ms`: replaces every input's age bound, ms (default unset).
     #[serde(default)]
     pub max_age_ms: Option<u64>,
-    /// Per node id, keys that replace the profile's own for that node's inputs.
+    /// `[profile.NAME.node.ID]`: per node id, keys that replace the profile's own for that
+    /// node's inputs (default none).
     #[serde(default)]
     pub node: BTreeMap<String, Located<InputOverrides>>,
 }
@@ -46,10 +56,13 @@ pub struct ProfileSpec {
 #[derive(Debug, Clone, Copy, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputOverrides {
+    /// `queue`: replaces the input's `queue`, in frames (default unset: kept).
     #[serde(default)]
     pub queue: Option<usize>,
+    /// `overflow`: replaces the input's `overflow` (default unset: kept).
     #[serde(default)]
     pub overflow: Option<Overflow>,
+    /// `max_age_ms`: replaces the input's age bound, ms (default unset: kept).
     #[serde(default)]
     pub max_age_ms: Option<u64>,
 }
@@ -64,6 +77,7 @@ impl InputOverrides {
         }
     }
 
+    /// Set these keys on `table`, keeping its own where they are unset.
     pub fn apply(&self, table: &mut InputTable) {
         table.queue = self.queue.unwrap_or(table.queue);
         table.overflow = self.overflow.unwrap_or(table.overflow);
@@ -101,44 +115,67 @@ pub struct HostSpec {
     pub zenoh_config: Option<Located<String>>,
 }
 
+/// The `[graph]` table.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraphMeta {
-    /// Namespaces the graph's shared-memory services: `gradeflow/<name>/...`.
+    /// `name`: namespaces the graph's shared-memory services, `gradeflow/<name>/...`
+    /// (required).
     pub name: Located<String>,
+    /// `description`: free text for the reader (default empty); nothing interprets it.
     #[serde(default)]
     pub description: String,
-    /// The host of nodes without `host` in a multi-host graph.
+    /// `default_host`: the host of nodes without `host` in a multi-host graph (default none:
+    /// every node must name its host).
     #[serde(default)]
     pub default_host: Option<Located<String>>,
 }
 
+/// One `[[node]]` entry: a process, its ports and params, and how it is run.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct NodeSpec {
+    /// `id`: unique in the graph, 1–64 characters from `[A-Za-z0-9_-]` (required); names the
+    /// node's services, log lines and summary entry.
     pub id: Located<String>,
-    /// A workspace binary name, or a path (containing `/`) relative to the graph file.
+    /// `exec`: a workspace binary name, or a path (containing `/`) relative to the graph file
+    /// (required).
     pub exec: Located<String>,
+    /// `args`: extra command-line arguments for the process (default none).
     #[serde(default)]
     pub args: Vec<String>,
+    /// `env`: environment variables for the process (default none); names starting with
+    /// `GRADEFLOW_` are the supervisor's and refused.
     #[serde(default)]
     pub env: BTreeMap<String, Located<String>>,
+    /// `params`: the node's params by name, checked against its contract (default none: every
+    /// param at its contract's default).
     #[serde(default)]
     pub params: BTreeMap<String, Located<toml::Value>>,
+    /// `[node.inputs]`: input name → the output it reads, `"node/output"` or a table
+    /// (default none).
     #[serde(default)]
     pub inputs: BTreeMap<String, Located<InputSpec>>,
+    /// `[node.outputs.NAME]`: every output the node publishes, with dtype and shape (default
+    /// none).
     #[serde(default)]
     pub outputs: BTreeMap<String, Located<OutputSpec>>,
+    /// `restart`: the restart policy (default: [`RestartSpec::default`], never restarted).
     #[serde(default)]
     pub restart: Option<Located<RestartSpec>>,
+    /// `wake`: how the node waits for input (default `waitset`).
     #[serde(default)]
     pub wake: WakeMode,
+    /// `align`: how several inputs are aligned by frame id (default: [`AlignSpec::default`]).
     #[serde(default)]
     pub align: Option<Located<AlignSpec>>,
-    /// Ask the executable for its contract (`--contract`) when checking the graph.
+    /// `contract`: ask the executable for its contract (`--contract`) when checking the graph
+    /// (default `true`; `false` for a non-SDK executable, whose ports are then only what the
+    /// graph declares).
     #[serde(default = "yes")]
     pub contract: bool,
-    /// The `[hosts]` entry this node runs on (multi-host graphs).
+    /// `host`: the `[hosts]` entry this node runs on (multi-host graphs; default
+    /// `[graph] default_host`).
     #[serde(default)]
     pub host: Option<Located<String>>,
     /// In a host's view of a multi-host graph: a node of another host whose outputs arrive
@@ -172,10 +209,12 @@ impl NodeSpec {
         }
     }
 
+    /// The node's `restart` table, with the defaults where the file has none.
     pub fn restart(&self) -> RestartSpec {
         self.restart.as_deref().cloned().unwrap_or_default()
     }
 
+    /// The node's `align` table, with the defaults where the file has none.
     pub fn align(&self) -> AlignSpec {
         self.align.as_deref().cloned().unwrap_or_default()
     }
@@ -208,31 +247,39 @@ pub enum Overflow {
     Latest,
 }
 
+/// An input's keys: the table form of a `[node.inputs]` entry.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputTable {
-    /// `"node/output"`; absent for an input that is declared but not connected.
+    /// `from`: `"node/output"`; absent for an input that is declared but not connected.
     pub from: Option<Located<String>>,
+    /// `queue`: frames the input's subscriber holds, 1–1024 (default 4).
     #[serde(default = "default_queue")]
     pub queue: usize,
+    /// `overflow`: what a full queue does (default `block`, lossless).
     #[serde(default)]
     pub overflow: Overflow,
-    /// A declared input without `from` fails the check unless it is optional.
+    /// `required`: a declared input without `from` fails the check unless this is `false`
+    /// (default `true`).
     #[serde(default = "yes")]
     pub required: bool,
-    /// Expected element type(s); checked against the producer's output.
+    /// `dtype`: expected element type(s), checked against the producer's output (default
+    /// none: any).
     #[serde(default)]
     pub dtype: Option<DTypeSet>,
-    /// Expected shape; symbolic dims match any extent, consistently within the node.
+    /// `shape`: expected shape; symbolic dims match any extent, consistently within the node
+    /// (default none: any).
     #[serde(default)]
     pub shape: Option<Vec<Dim>>,
-    /// Frames acquired longer ago than this are dropped (and counted as expired) instead
-    /// of delivered: a live graph's bound on how old a result may be built from.
+    /// `max_age_ms`: frames acquired longer ago than this, ms, are dropped (and counted as
+    /// expired) instead of delivered: a live graph's bound on how old a result may be built
+    /// from (default none: no bound).
     #[serde(default)]
     pub max_age_ms: Option<u64>,
 }
 
-pub fn default_queue() -> usize {
+/// An input's `queue` when the file gives none: 4 frames.
+pub(crate) fn default_queue() -> usize {
     4
 }
 
@@ -275,12 +322,18 @@ impl<'de> Deserialize<'de> for InputSpec {
     }
 }
 
+/// One `[node.outputs.NAME]` table: what the output carries, which its consumers are checked
+/// against and its shared-memory segment is sized for.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
+    /// `dtype`: the element type (required).
     pub dtype: DType,
+    /// `shape`: the extents, integers or symbols (required).
     pub shape: Vec<Dim>,
-    /// Upper bound of the payload for symbolic shapes (sizes the shared-memory segment).
+    /// `max_bytes`: upper bound of the payload for a symbolic shape, which sizes the
+    /// shared-memory segment; ignored for a concrete shape (default none: the segment starts
+    /// small and grows by powers of two).
     #[serde(default)]
     pub max_bytes: Option<usize>,
 }
@@ -304,7 +357,9 @@ impl OutputSpec {
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Dim {
+    /// An extent.
     Fixed(u64),
+    /// A symbol such as `"N"`: any extent, the same one wherever the symbol recurs in a node.
     Symbol(String),
 }
 
@@ -317,6 +372,7 @@ impl fmt::Display for Dim {
     }
 }
 
+/// `[a, b, "N"]`, as diagnostics print a shape.
 pub fn shape_to_string(shape: &[Dim]) -> String {
     let dims: Vec<String> = shape.iter().map(Dim::to_string).collect();
     format!("[{}]", dims.join(", "))
@@ -326,11 +382,14 @@ pub fn shape_to_string(shape: &[Dim]) -> String {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum DTypeSet {
+    /// Exactly this dtype (`dtype = "f32"`).
     One(DType),
+    /// Any of these (`dtype = ["f32", "f64"]`).
     Any(Vec<DType>),
 }
 
 impl DTypeSet {
+    /// Whether `d` is accepted.
     pub fn contains(&self, d: DType) -> bool {
         match self {
             DTypeSet::One(x) => *x == d,
@@ -351,30 +410,42 @@ impl fmt::Display for DTypeSet {
     }
 }
 
+/// `restart.policy`: when the supervisor starts an exited node again. A configuration error
+/// (exit status 78) is never restarted, whatever the policy.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RestartPolicy {
+    /// `never` (the default): a clean exit ends the node, a failure fails the graph.
     #[default]
     Never,
+    /// `on-failure`: after a non-zero exit or a signal, within the restart budget.
     OnFailure,
+    /// `always`: after any exit, within the budget, except a clean one once the node has
+    /// finished its stream or the graph drains to a frame limit.
     Always,
 }
 
+/// The `restart` table of a node: its policy and restart budget.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RestartSpec {
+    /// `policy`: when to restart (default `never`).
     #[serde(default)]
     pub policy: RestartPolicy,
-    /// Restarts allowed within any `restart_window_s` (systemd's StartLimitBurst): a node
-    /// that crashes now and then runs on, a crash loop fails the graph.
+    /// `max_restarts`: restarts allowed within any `restart_window_s` (systemd's
+    /// StartLimitBurst): a node that crashes now and then runs on, a crash loop fails the
+    /// graph (default 5).
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
-    /// The window `max_restarts` counts in (systemd's StartLimitIntervalSec).
+    /// `restart_window_s`: the window `max_restarts` counts in, s (systemd's
+    /// StartLimitIntervalSec; default 60).
     #[serde(default = "default_restart_window_s")]
     pub restart_window_s: u64,
-    /// First delay before a restart; doubles with every consecutive restart.
+    /// `backoff_ms`: first delay before a restart, ms; doubles with every consecutive restart
+    /// and starts afresh after 30 s of running (default 100).
     #[serde(default = "default_backoff_ms")]
     pub backoff_ms: u64,
+    /// `max_backoff_ms`: the longest the doubling backoff grows to, ms (default 5000).
     #[serde(default = "default_max_backoff_ms")]
     pub max_backoff_ms: u64,
 }
@@ -415,11 +486,15 @@ pub enum AlignPolicy {
     Partial,
 }
 
+/// The `align` table of a node with several inputs: how long a frame waits for its partners
+/// and what happens then.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct AlignSpec {
+    /// `timeout_ms`: how long a frame waits for its partner frames, ms (default 200).
     #[serde(default = "default_align_timeout_ms")]
     pub timeout_ms: u64,
+    /// `policy`: what happens when they do not arrive in time (default `drop`).
     #[serde(default)]
     pub policy: AlignPolicy,
 }

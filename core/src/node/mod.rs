@@ -38,7 +38,7 @@
 //! - `in_process.rs`: the queues that stand in for shared memory in [`crate::testing`].
 //! - `pacing.rs`: [`Pacer`] and [`ReplayClock`] for sources, and where a restart resumes.
 //! - `accounting.rs`: the statistics and counters every port reports into.
-//! - [`env`] and `stop.rs`: what the supervisor tells a node, and how it is stopped.
+//! - [`env`](mod@env) and `stop.rs`: what the supervisor tells a node, and how it is stopped.
 
 #![warn(missing_docs)]
 

@@ -25,6 +25,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 pub use summary::{EdgeSummary, NodeSummary, Summary};
 
+/// How `gradeflow run` runs a graph: its limits and how it reports and stops.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     /// Sources stop after emitting this many frames; the graph then drains and ends.
@@ -59,7 +60,12 @@ pub enum Outcome {
     /// Stopped by SIGINT/SIGTERM or `--duration`.
     Stopped(String),
     /// A node failed and its restart policy did not allow (another) restart.
-    Failed { node: String, reason: String },
+    Failed {
+        /// The id of the node that failed.
+        node: String,
+        /// Why: how it exited and the error it last reported, or why it could not be started.
+        reason: String,
+    },
 }
 
 /// Run `graph` until it completes, fails, is stopped by a signal or reaches a limit.

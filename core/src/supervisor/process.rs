@@ -9,11 +9,14 @@ use std::time::Duration;
 /// How a child ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ExitStatus {
+    /// Exited by itself with this status (78: a configuration error, never restarted).
     Code(i32),
+    /// Killed by this signal (`libc::SIGKILL`, …).
     Signal(i32),
 }
 
 impl ExitStatus {
+    /// Exited with status 0.
     pub fn success(self) -> bool {
         self == ExitStatus::Code(0)
     }
@@ -43,8 +46,11 @@ fn signal_name(s: i32) -> &'static str {
 /// What the kernel accounted for a reaped child.
 #[derive(Debug, Clone, Copy)]
 pub struct Reaped {
+    /// How it ended.
     pub status: ExitStatus,
+    /// User plus system CPU time of the process.
     pub cpu: Duration,
+    /// Peak resident set size, KiB (`ru_maxrss`).
     pub max_rss_kb: u64,
 }
 
@@ -99,6 +105,7 @@ fn reap(pid: u32, options: i32) -> Option<Reaped> {
     })
 }
 
+/// Send signal `sig` to process `pid` (not its group); errors (the process is gone) are ignored.
 pub fn signal(pid: u32, sig: i32) {
     // SAFETY: plain syscall; a stale pid is harmless because we have not reaped it yet.
     unsafe {

@@ -11,9 +11,11 @@ use std::time::Duration;
 
 /// Totals of a node's finished incarnations (restarts start their counters from zero).
 #[derive(Debug, Default, Clone)]
-pub struct Carried {
+pub(crate) struct Carried {
+    /// Frames handled ([`NodeStats::frames`]) by the finished incarnations.
     pub frames: u64,
-    /// Drop counters, summed like [`NodeStats`]' fields of the same names.
+    /// Drop counters, from here to `dropped_expired`: summed like [`NodeStats`]' fields of
+    /// the same names.
     pub dropped_overflow: u64,
     pub dropped_stale: u64,
     pub dropped_unmatched: u64,
@@ -23,8 +25,11 @@ pub struct Carried {
     pub dropped_expired: u64,
     /// CPU time of reaped processes, as the kernel accounted it.
     pub cpu: Duration,
+    /// Largest peak RSS of the reaped processes, KiB (the kernel's `ru_maxrss`).
     pub peak_rss_kb: u64,
+    /// Earliest first frame of the incarnations, ns since the UNIX epoch (0: none yet).
     pub first_frame_ns: u64,
+    /// Latest last frame of the incarnations, ns since the UNIX epoch.
     pub last_frame_ns: u64,
 }
 
@@ -51,6 +56,7 @@ impl Carried {
         self.last_frame_ns = self.last_frame_ns.max(s.last_frame_ns);
     }
 
+    /// Every frame the finished incarnations dropped, the sum of the `dropped_*` fields.
     pub fn dropped(&self) -> u64 {
         self.dropped_overflow
             + self.dropped_stale
@@ -61,23 +67,31 @@ impl Carried {
             + self.dropped_expired
     }
 
+    /// Add a reaped process's CPU time and peak RSS.
     pub fn add_process(&mut self, r: &Reaped) {
         self.cpu += r.cpu;
         self.peak_rss_kb = self.peak_rss_kb.max(r.max_rss_kb);
     }
 }
 
+/// One node's line of the run summary, over all its incarnations unless a field says otherwise.
 #[derive(Debug, Clone, Serialize)]
 pub struct NodeSummary {
+    /// Frames the node handled: published, or received for a sink.
     pub frames: u64,
+    /// The node's rate, Hz: frames after the first over the time from its first frame to its last.
     pub hz: f64,
     /// Acquisition-to-publish latency of the node's outputs (sinks: to receipt), last incarnation.
     pub latency_p50_ms: f64,
+    /// 99th percentile of the same latency, ms, last incarnation.
     pub latency_p99_ms: f64,
+    /// CPU time (user + system) per frame handled, ms.
     pub cpu_ms_per_frame: f64,
+    /// Largest peak RSS of the node's processes, MiB.
     pub peak_rss_mb: f64,
     /// All frames lost or discarded, the sum of the `dropped_*` counts below.
     pub dropped: u64,
+    /// Times the supervisor restarted the node.
     pub restarts: u32,
     /// Lost in a latest-only ring before the node received them.
     pub dropped_overflow: u64,
@@ -98,7 +112,8 @@ pub struct NodeSummary {
 }
 
 impl NodeSummary {
-    pub fn new(carried: &Carried, last: &NodeStats, restarts: u32) -> NodeSummary {
+    /// The summary of a node from its finished incarnations and its last one's statistics.
+    pub(crate) fn new(carried: &Carried, last: &NodeStats, restarts: u32) -> NodeSummary {
         let mut span = carried.clone();
         span.span(last);
         let frames = carried.frames + last.frames();
@@ -144,14 +159,21 @@ pub struct EdgeSummary {
     pub from: String,
     /// `node.input`.
     pub to: String,
+    /// Frames the producer published on the output, over all its incarnations.
     pub published: u64,
+    /// Frames the consumer took from its subscriber (end-of-stream not included).
     pub received: u64,
+    /// Frames delivered to the consumer's body in input sets.
     pub delivered: u64,
     /// Lost in a latest-only ring (sequence gaps).
     pub overflow: u64,
+    /// Superseded by a newer frame, or not newer than a frame already taken.
     pub stale: u64,
+    /// Partner frames never arrived.
     pub unmatched: u64,
+    /// Past the input's age bound (`max_age_ms`).
     pub expired: u64,
+    /// Rejected as malformed (header, dtype or shape).
     pub malformed: u64,
     /// Taken in by a consumer incarnation that died before it settled them.
     pub lost_in_crash: u64,
@@ -210,17 +232,24 @@ impl EdgeSummary {
     }
 }
 
+/// What `gradeflow run --summary FILE` writes: the run's end, every node and every edge.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
+    /// The graph's name.
     pub graph: String,
+    /// How the run ended: `completed`, `stopped: WHY` or `failed: node "ID": REASON`.
     pub outcome: String,
+    /// Wall-clock length of the run, seconds.
     pub duration_s: f64,
+    /// Per node id.
     pub nodes: BTreeMap<String, NodeSummary>,
     /// Every edge between two nodes of this host.
     pub edges: Vec<EdgeSummary>,
 }
 
 impl Summary {
+    /// A summary of a run of `graph` that ended with `outcome` after `duration`, with no nodes
+    /// or edges yet.
     pub fn new(graph: &str, outcome: &Outcome, duration: Duration) -> Summary {
         Summary {
             graph: graph.into(),

@@ -6,6 +6,8 @@
 //! a model that does not fit the graph is refused before the first frame, naming the file
 //! and the tensor. At start it is then optimised into a runnable [`Model`].
 
+#![warn(missing_docs)]
+
 pub mod parity;
 
 use gradeflow_core::contract::{Part, Refusal};
@@ -13,17 +15,22 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
 
+/// Why a model file cannot be read, typed, optimised or run; it names the file.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {message}", path.display())]
 pub struct OnnxError {
+    /// The model file.
     pub path: PathBuf,
+    /// What went wrong, naming the tensor where one is at fault.
     pub message: String,
 }
 
 /// A float32 input or output of a model, with its ONNX name and concrete shape.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TensorSpec {
+    /// The tensor's name in the ONNX graph.
     pub name: String,
+    /// Its extents, all concrete once the model is typed.
     pub shape: Vec<usize>,
 }
 
@@ -47,10 +54,12 @@ impl OnnxError {
 }
 
 impl TensorSpec {
+    /// Elements in the tensor (the product of its extents).
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }
 
+    /// Whether the tensor has no elements (some extent is 0).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -193,14 +202,17 @@ impl Model {
 }
 
 impl Interface {
+    /// The model file the interface was read from.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
+    /// The model's inputs, in the ONNX graph's order.
     pub fn inputs(&self) -> &[TensorSpec] {
         &self.inputs
     }
 
+    /// The model's outputs, in the ONNX graph's order.
     pub fn outputs(&self) -> &[TensorSpec] {
         &self.outputs
     }

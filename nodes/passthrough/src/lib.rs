@@ -4,6 +4,8 @@
 //! The body is [`run`] and the contract [`contract`], so the node is tested in process
 //! (`tests/in_process.rs`, through `gradeflow_core::testing`); `main` only runs them.
 
+#![warn(missing_docs)]
+
 use gradeflow_core::prelude::*;
 use std::time::Duration;
 

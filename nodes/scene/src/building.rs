@@ -1,5 +1,6 @@
 //! Building generation from a seed: a corridor along world x with rooms on both sides,
-//! doorways, furniture, a staircase at one end, people walking, and the rig's walk.
+//! doorways, furniture, in about half the buildings a staircase at one end, people walking,
+//! and the rig's walk.
 
 use crate::geometry::Aabb;
 use crate::{Kind, Material, Object, Pose, Snapshot};
@@ -10,11 +11,17 @@ use rand_pcg::Pcg64Mcg;
 /// Ranges the generator draws from.
 #[derive(Debug, Clone)]
 pub struct BuildingParams {
+    /// Corridor length along world x, m (min, max).
     pub corridor_length: (f32, f32),
+    /// Corridor width, m (min, max).
     pub corridor_width: (f32, f32),
+    /// Ceiling height, m (min, max).
     pub ceiling: (f32, f32),
+    /// Room width along the corridor, m (min, max).
     pub room_width: (f32, f32),
+    /// Room depth away from the corridor, m (min, max).
     pub room_depth: (f32, f32),
+    /// People walking in the building (min, max, inclusive).
     pub people: (u32, u32),
     /// Rig walking speed in m/s.
     pub walk_speed: f32,
@@ -67,7 +74,10 @@ impl Walker {
 /// A generated building: static geometry, people, and the rig's route.
 #[derive(Debug, Clone)]
 pub struct Building {
+    /// The seed the building was generated from.
     pub seed: u64,
+    /// Static geometry (walls, floor, ceiling, furniture, stairs); people are added per
+    /// [`snapshot`](Self::snapshot).
     pub objects: Vec<Object>,
     walkers: Vec<Walker>,
     /// Rig route: waypoints on the floor plan with a look-around yaw offset.
@@ -209,10 +219,13 @@ fn furniture(objects: &mut Vec<Object>, rng: &mut Pcg64Mcg, area: (f32, f32, f32
 }
 
 impl Building {
+    /// The building of `seed` with the default [`BuildingParams`].
     pub fn generate(seed: u64) -> Building {
         Building::generate_with(seed, BuildingParams::default())
     }
 
+    /// The building of `seed` drawn from `params`'s ranges; the same (seed, params) always gives
+    /// the same building.
     pub fn generate_with(seed: u64, params: BuildingParams) -> Building {
         let mut rng = Pcg64Mcg::seed_from_u64(seed ^ 0x9E37_79B9_7F4A_7C15);
         let p = &params;

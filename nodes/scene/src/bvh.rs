@@ -12,6 +12,7 @@ enum Node {
     Inner { left: u32, right: u32 },
 }
 
+/// A bounding-volume hierarchy over a list of boxes; [`Bvh::cast`] finds the nearest hit.
 #[derive(Debug, Clone, Default)]
 pub struct Bvh {
     bounds: Vec<Aabb>,
@@ -23,6 +24,8 @@ pub struct Bvh {
 const LEAF: usize = 4;
 
 impl Bvh {
+    /// The hierarchy over `boxes` (leaves of at most 4); [`Bvh::cast`] must be given the same
+    /// slice.
     pub fn build(boxes: &[Aabb]) -> Bvh {
         let mut bvh = Bvh {
             bounds: vec![],

@@ -2,8 +2,10 @@
 
 use glam::Vec3;
 
+/// A ray with its direction normalised (and the reciprocal kept for slab tests).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ray {
+    /// Start point, world coordinates, m.
     pub origin: Vec3,
     /// Unit direction.
     pub dir: Vec3,
@@ -11,6 +13,7 @@ pub struct Ray {
 }
 
 impl Ray {
+    /// A ray from `origin` towards `dir`, which is normalised here.
     pub fn new(origin: Vec3, dir: Vec3) -> Ray {
         let dir = dir.normalize();
         Ray {
@@ -20,22 +23,29 @@ impl Ray {
         }
     }
 
+    /// The point `t` metres along the ray.
     pub fn at(&self, t: f32) -> Vec3 {
         self.origin + self.dir * t
     }
 }
 
+/// An axis-aligned box, world coordinates, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
+    /// Corner with the smallest coordinates.
     pub min: Vec3,
+    /// Corner with the largest coordinates.
     pub max: Vec3,
 }
 
 /// Where a ray hit: distance along the ray, outward surface normal, object index.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
+    /// Distance along the ray to the hit, m.
     pub t: f32,
+    /// Unit outward normal of the face hit.
     pub normal: Vec3,
+    /// Index of the object hit, in the snapshot's `objects`.
     pub object: u32,
 }
 
@@ -48,10 +58,12 @@ impl Aabb {
         }
     }
 
+    /// The box's centre.
     pub fn center(&self) -> Vec3 {
         (self.min + self.max) * 0.5
     }
 
+    /// The box moved by `d`.
     pub fn translated(&self, d: Vec3) -> Aabb {
         Aabb {
             min: self.min + d,

@@ -1,13 +1,16 @@
 //! Procedural indoor scenes for the radar and camera simulators.
 //!
 //! A *building seed* determines a building: a corridor with rooms on both sides, doorways,
-//! furniture, a staircase and people walking, plus the path the sensor rig walks. Training
-//! and test splits use disjoint seeds, so test buildings are never seen in training.
+//! furniture, in about half of them a staircase, and people walking, plus the path the
+//! sensor rig walks. Training and test splits use disjoint seeds, so test buildings are never
+//! seen in training.
 //! [`Building::snapshot`] gives the scene at one frame: the same (seed, frame) always gives
 //! the same snapshot, in any process.
 //!
 //! Frames: the world has z up. The sensor frame has x right, y forward, z up; the radar and
 //! the camera share it (the camera is mounted with the radar).
+
+#![warn(missing_docs)]
 
 mod building;
 mod bvh;
@@ -32,31 +35,44 @@ pub struct Material {
     pub shininess: f32,
 }
 
+/// What a box is; it decides the material the box is given.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// A corridor, room, partition or end wall.
     Wall,
+    /// The floor slab (z = 0 is its top).
     Floor,
+    /// The ceiling slab.
     Ceiling,
+    /// A piece of furniture, in a room or against a corridor wall.
     Furniture,
+    /// A step of the staircase that about half the buildings have at the corridor's far end.
     Stair,
+    /// A walking person: the only kind that moves.
     Person,
 }
 
 /// One box in the scene, with the velocity it moves at (people).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Object {
+    /// The box in world coordinates, m.
     pub aabb: Aabb,
+    /// What the box is.
     pub kind: Kind,
+    /// How it reflects light and radar.
     pub material: Material,
+    /// World-frame velocity, m/s (zero for everything but people).
     pub velocity: Vec3,
 }
 
 /// Position and heading of the sensor rig.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
+    /// Sensor position in world coordinates, m.
     pub position: Vec3,
     /// Heading in radians, counter-clockwise from the world x axis.
     pub yaw: f32,
+    /// World-frame velocity of the rig, m/s.
     pub velocity: Vec3,
 }
 
@@ -85,18 +101,25 @@ impl Pose {
 /// The scene at one instant, as seen from the rig.
 #[derive(Debug, Clone)]
 pub struct Snapshot {
+    /// Seed of the building this snapshot is of.
     pub building: u64,
+    /// Frame index the snapshot was taken at.
     pub frame: u64,
+    /// Time of the frame, s since the walk began (`frame / fps`).
     pub time_s: f64,
+    /// The rig's pose at that time.
     pub pose: Pose,
     /// Objects near the rig (farther ones cannot be seen within `horizon`).
     pub objects: Vec<Object>,
+    /// Distance from the rig beyond which objects were left out, m.
     pub horizon: f32,
     boxes: Vec<Aabb>,
     bvh: Bvh,
 }
 
 impl Snapshot {
+    /// The scene `building` at `frame` (`time_s`), with `objects` already near `pose`; builds the
+    /// ray-casting hierarchy over their boxes.
     pub fn new(
         building: u64,
         frame: u64,

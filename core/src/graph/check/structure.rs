@@ -21,6 +21,9 @@ fn valid_ident(s: &str) -> bool {
 
 const IDENT_RULE: &str = "use 1-64 characters from [A-Za-z0-9_-]";
 
+/// Every rule that needs only the file (names and ids, references, dtypes and shapes between
+/// declared ports, queue, restart and align keys, reserved env, hosts, profiles, cycles):
+/// what [`Graph::parse`] runs before it accepts a graph.
 pub fn check_structure(graph: &Graph) -> Diagnostics {
     let mut rep = graph.reporter();
     let meta = &graph.spec.graph;
