@@ -1,8 +1,7 @@
 //! Child processes: spawning in their own process group, reaping with the kernel's resource
-//! accounting (`wait4`), and reading live CPU time and peak RSS from `/proc`.
+//! accounting (`wait4`), and reading live CPU time from `/proc`.
 
 use std::io;
-use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
@@ -123,12 +122,4 @@ pub fn live_cpu(pid: u32) -> Option<Duration> {
     // SAFETY: sysconf has no preconditions.
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as u64;
     Some(Duration::from_nanos(ticks * 1_000_000_000 / hz))
-}
-
-/// Peak resident set size of a live process in KiB, from `/proc/<pid>/status` (VmHWM).
-pub fn live_peak_rss_kb(pid: u32) -> Option<u64> {
-    let status =
-        std::fs::read_to_string(Path::new("/proc").join(pid.to_string()).join("status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
 }
