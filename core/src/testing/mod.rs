@@ -132,6 +132,8 @@ pub struct NodeTest {
     params: Table,
     inputs: BTreeMap<String, (OutputSpec, Delivery)>,
     outputs: BTreeMap<String, OutputSpec>,
+    /// Outputs of nodes of another host (`node/output`), as a host's view declares them.
+    remote: BTreeMap<String, OutputSpec>,
     feed: BTreeMap<String, Vec<Fed>>,
     align: Option<(u64, AlignPolicy)>,
     frame_limit: Option<u64>,
@@ -149,6 +151,7 @@ impl NodeTest {
             params: Table::new(),
             inputs: BTreeMap::new(),
             outputs: BTreeMap::new(),
+            remote: BTreeMap::new(),
             feed: BTreeMap::new(),
             align: None,
             frame_limit: None,
@@ -212,6 +215,21 @@ impl NodeTest {
         self
     }
 
+    /// Declare `port` (`node/output`) an output of a node of another host, as a host's view
+    /// of a multi-host graph keeps its remote producers: the output that a link's receiving
+    /// end publishes on behalf of its producer
+    /// ([`NodeContext::remote_output`](crate::node::NodeContext::remote_output)). What the
+    /// node publishes there is read back with [`Run::frames`]`(port)`.
+    pub fn remote_output(mut self, port: &str, dtype: DType, shape: Vec<Dim>) -> Self {
+        let spec = OutputSpec {
+            dtype,
+            shape,
+            max_bytes: None,
+        };
+        self.remote.insert(port.into(), spec);
+        self
+    }
+
     /// The node's `[align]` keys.
     pub fn align(mut self, timeout_ms: u64, policy: AlignPolicy) -> Self {
         self.align = Some((timeout_ms, policy));
@@ -271,7 +289,8 @@ impl NodeTest {
     pub fn run(self, body: impl FnOnce(&mut NodeContext) -> Result<()>) -> Result<Run> {
         let inputs = self.connected_inputs()?;
         let outputs = self.declared_outputs(&inputs)?;
-        let graph = self.graph(&inputs, &outputs)?;
+        let remote = self.remote_nodes(&outputs)?;
+        let graph = self.graph(&inputs, &outputs, &remote)?;
         let mut feed = BTreeMap::new();
         for (name, messages) in self.feed {
             let (producer, _) = &inputs[&name];
@@ -295,11 +314,20 @@ impl NodeTest {
             .in_process_transport()
             .map(|p| p.captures.take())
             .unwrap_or_default();
+        // A republished remote output is captured under its output's name, which
+        // `remote_nodes` checked is no other output's.
+        let remote_ports = remote.iter().flat_map(|(node, ports)| {
+            ports
+                .keys()
+                .map(move |o| (format!("{node}/{o}"), o.clone()))
+        });
         let published = outputs
             .keys()
-            .map(|name| {
-                let capture = captures.get(name).map(|c| &**c);
-                (name.clone(), Published::from(capture))
+            .map(|name| (name.clone(), name.clone()))
+            .chain(remote_ports)
+            .map(|(port, name)| {
+                let capture = captures.get(&name).map(|c| &**c);
+                (port, Published::from(capture))
             })
             .collect();
         Ok(Run {
@@ -358,11 +386,38 @@ impl NodeTest {
         Ok(outputs)
     }
 
-    /// The graph file of the node and one producer for its inputs, parsed as any other.
+    /// The remote outputs by node, once each output's name is known to be its own: a
+    /// republished output is captured under its name alone.
+    fn remote_nodes(
+        &self,
+        outputs: &BTreeMap<String, OutputSpec>,
+    ) -> Result<BTreeMap<String, BTreeMap<String, OutputSpec>>> {
+        let mut nodes: BTreeMap<String, BTreeMap<String, OutputSpec>> = BTreeMap::new();
+        for (port, spec) in &self.remote {
+            let Some((node, name)) = crate::graph::split_port(port) else {
+                return Err(misuse(format!("remote output {port:?} is not node/output")));
+            };
+            let taken =
+                outputs.contains_key(name) || nodes.values().any(|ports| ports.contains_key(name));
+            if taken || node == self.id {
+                return Err(misuse(format!(
+                    "remote output {port:?}: another output of the test is named {name:?}, \
+                     or the node under test is {node:?}"
+                )));
+            }
+            let ports = nodes.entry(node.into()).or_default();
+            ports.insert(name.into(), spec.clone());
+        }
+        Ok(nodes)
+    }
+
+    /// The graph file of the node, one producer for its inputs and the nodes of other
+    /// hosts, parsed as any other.
     fn graph(
         &self,
         inputs: &BTreeMap<String, (OutputSpec, Delivery)>,
         outputs: &BTreeMap<String, OutputSpec>,
+        remote: &BTreeMap<String, BTreeMap<String, OutputSpec>>,
     ) -> Result<Graph> {
         let producer = format!("{}_producer", self.id);
         let mut feeder = Table::new();
@@ -399,18 +454,35 @@ impl NodeTest {
             node.insert("align".into(), align.into());
         }
 
+        let mut nodes = vec![feeder.into(), node.into()];
+        for (id, ports) in remote {
+            let mut other = Table::new();
+            other.insert("id".into(), id.clone().into());
+            other.insert("exec".into(), "in-process-remote".into());
+            other.insert("contract".into(), false.into());
+            let declared = ports.iter().map(|(n, s)| (n.clone(), s.clone()));
+            other.insert("outputs".into(), ports_table(declared)?.into());
+            nodes.push(other.into());
+        }
+
         let mut file = Table::new();
         let mut meta = Table::new();
         meta.insert("name".into(), "in-process".into());
         file.insert("graph".into(), meta.into());
-        file.insert(
-            "node".into(),
-            Value::Array(vec![feeder.into(), node.into()]),
-        );
+        file.insert("node".into(), Value::Array(nodes));
         let source = toml::to_string(&file)
             .map_err(|e| misuse(format!("cannot write the test's graph: {e}")))?;
         let path = self.dir.join(format!("{}.in-process.toml", self.id));
-        Graph::parse(path, source).map_err(|d| Error::Graph(crate::graph::GraphError::Invalid(d)))
+        let mut graph = Graph::parse(path, source)
+            .map_err(|d| Error::Graph(crate::graph::GraphError::Invalid(d)))?;
+        // What a host's view makes of another host's nodes (`Graph::view_for`).
+        for id in remote.keys() {
+            let node = graph
+                .node_mut(id)
+                .map_err(|e| misuse(format!("remote node {id:?}: {e}")))?;
+            node.remote = true;
+        }
+        Ok(graph)
     }
 }
 

@@ -203,3 +203,42 @@ fn a_source_stops_at_the_frame_limit() {
     assert!(run.ended("out").unwrap());
     assert!(run.frames("nope").is_err());
 }
+
+/// Republishes each frame of `in` on behalf of the remote producer of `far/x`, as the
+/// receiving end of a multi-host link does.
+fn relay(ctx: &mut NodeContext) -> Result<()> {
+    let out = ctx.remote_output("far/x")?;
+    let mut inputs = ctx.inputs()?;
+    while let Some(set) = inputs.recv()? {
+        let x = set.get("in")?;
+        out.publish(set.meta(), x.shape(), |b| b.copy_from_slice(x.bytes()))?;
+    }
+    Ok(())
+}
+
+#[test]
+fn a_node_publishes_for_a_remote_producer_only_where_the_view_declares_one() -> Result<()> {
+    let contract = || {
+        Contract::new("relay", "republishes for a remote producer")
+            .input(PortContract::new("in").dtype(DType::U8).shape(fixed(&[2])))
+    };
+    let run = NodeTest::new(contract())
+        .remote_output("far/x", DType::U8, fixed(&[2]))
+        .feed("in", meta(4), &[2], &[7, 8])
+        .end("in")
+        .run(relay)?;
+    let out = run.frames("far/x")?;
+    assert_eq!(out.len(), 1);
+    assert_eq!((out[0].meta(), out[0].bytes()), (meta(4), &[7u8, 8][..]));
+    // The harness sends end-of-stream on it as on the node's own outputs.
+    assert!(run.ended("far/x")?);
+
+    // Without the declaration there is no such node of another host.
+    let local = NodeTest::new(contract()).end("in").run(relay);
+    assert!(
+        matches!(&local, Err(Error::Port(m)) if m.contains("not a node of another host")),
+        "{:?}",
+        local.err()
+    );
+    Ok(())
+}
