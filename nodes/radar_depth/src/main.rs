@@ -1,68 +1,9 @@
-//! `gradeflow-radar-depth`: GRADE Stage 1. The `fft` node's spectrum in, coarse metric depth
-//! (float32 metres, REP 118) out, through any ONNX model with the contract of
-//! `docs/models.md` (`spectrum` `[1, …spectrum shape]` → `depth` `[1, 1, H, W]`).
+//! `gradeflow-radar-depth`: GRADE Stage 1 (see the library).
 
-use gradeflow_core::prelude::*;
-use gradeflow_onnx::ModelFile;
-use std::path::PathBuf;
-use std::process::ExitCode;
-
-#[derive(Params)]
-struct RadarDepthParams {
-    /// ONNX model: `spectrum` [1, D, E, A, R, 2] → `depth` [1, 1, H, W] in metres
-    #[param(path, default = "models/grade-sim/radar_depth.onnx")]
-    model: PathBuf,
-}
-
-/// The `model` param's file checked against the contract and the graph's ports, with the
-/// `[H, W]` of the depth it makes: what `gradeflow check` asks and the start runs.
-fn read_model(entry: &NodeEntry) -> Result<(ModelFile, Vec<u64>), Refusal> {
-    let p: RadarDepthParams = entry.params()?;
-    let file = ModelFile::read(&p.model).map_err(|e| e.refusal("model"))?;
-    let input = file
-        .expect_input("spectrum", &[Some(1), None, None, None, None, Some(2)])
-        .map_err(|e| e.refusal("model"))?;
-    let output = file
-        .expect_output("depth", &[Some(1), Some(1), None, None])
-        .map_err(|e| e.refusal("model"))?;
-    entry.expect_input_shape("spectrum", &input.shape[1..])?;
-    entry.expect_output_shape("depth", &output.shape[2..])?;
-    let shape = output.shape[2..].iter().map(|&d| d as u64).collect();
-    Ok((file, shape))
-}
-
-fn main() -> ExitCode {
-    let contract = Contract::new(
-        "gradeflow-radar-depth",
-        "4D radar spectrum → coarse metric depth (GRADE Stage 1, ONNX)",
+fn main() -> std::process::ExitCode {
+    gradeflow_core::entry::run_node_validated(
+        gradeflow_radar_depth::contract(),
+        gradeflow_radar_depth::validate,
+        gradeflow_radar_depth::run,
     )
-    .params::<RadarDepthParams>()
-    .input(PortContract::new("spectrum").dtype(DType::F32))
-    .output(
-        PortContract::new("depth")
-            .dtype(DType::F32)
-            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
-    );
-    run_node_validated(contract, read_model, |ctx, (model, shape)| {
-        let mut model = model.into_model()?;
-        let out = ctx.output("depth")?;
-        let mut inputs = ctx.inputs()?;
-        let mut non_finite_frames = 0u64;
-        while let Some(set) = inputs.recv()? {
-            let spectrum = set.get("spectrum")?;
-            let depth = model.run(&[spectrum.as_slice::<f32>()?])?.swap_remove(0);
-            let mut meta = set.meta();
-            // The contract promises dense depth; a model that breaks it is flagged, not hidden.
-            if depth.iter().any(|d| !d.is_finite()) {
-                non_finite_frames += 1;
-                meta.flags |= flags::DEGRADED;
-                tracing::warn!(
-                    "frame {}: the model returned non-finite depth ({non_finite_frames} frames so far)",
-                    set.frame_id()
-                );
-            }
-            out.publish_slice(meta, &shape, &depth)?;
-        }
-        Ok(())
-    })
 }
