@@ -3,9 +3,17 @@
 //! timestep at every DDIM step, with the RGB guidance residuals added to its mid and
 //! decoder blocks; the final latent is decoded to metric depth.
 //!
-//! The models and their tensors are specified in `docs/models.md`.
+//! The models and their tensors are specified in `docs/models.md`. The node that runs them
+//! is the [`node`] module ([`contract`], [`validate`], [`run`]); `main` only hands those to
+//! `run_node_validated`, and `tests/in_process.rs` runs them in process through
+//! `gradeflow_core::testing`.
 
+#![warn(missing_docs)]
+
+pub mod node;
 pub mod scheduler;
+
+pub use node::{contract, run, validate};
 
 use gradeflow_onnx::{Model, ModelFile, OnnxError, TensorSpec};
 use rand::SeedableRng;
@@ -15,14 +23,24 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// Why the models cannot be read or a refinement failed.
 #[derive(Debug, thiserror::Error)]
 pub enum DiffusionError {
+    /// A model file is unreadable, breaks the contract, or failed to run.
     #[error(transparent)]
     Model(#[from] OnnxError),
+    /// `scheduler_config.json` is invalid, or the steps do not fit it.
     #[error(transparent)]
     Scheduler(#[from] SchedulerError),
+    /// A JSON file next to the models (`depth_normalization.json`) is unreadable or invalid.
     #[error("{path}: {message}")]
-    Sidecar { path: PathBuf, message: String },
+    Sidecar {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The tensors given to a refinement do not have the models' sizes.
     #[error("{0}")]
     Input(String),
 }
@@ -31,11 +49,14 @@ pub enum DiffusionError {
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DepthNormalization {
+    /// The depth that maps to -1.
     pub min_m: f32,
+    /// The depth that maps to 1.
     pub max_m: f32,
 }
 
 impl DepthNormalization {
+    /// Read and check `depth_normalization.json`.
     pub fn from_file(path: &Path) -> Result<Self, DiffusionError> {
         let fail = |message: String| DiffusionError::Sidecar {
             path: path.to_path_buf(),
@@ -59,6 +80,7 @@ impl DepthNormalization {
         2.0 * (m - self.min_m) / (self.max_m - self.min_m) - 1.0
     }
 
+    /// [-1, 1] to metres; values outside clip to the range.
     pub fn denormalize(&self, x: f32) -> f32 {
         self.min_m + (x.clamp(-1.0, 1.0) + 1.0) * 0.5 * (self.max_m - self.min_m)
     }
@@ -67,14 +89,20 @@ impl DepthNormalization {
 /// Where the diffusion node's files are; [`ModelFiles::in_dir`] gives the contract's names.
 #[derive(Debug, Clone)]
 pub struct ModelFiles {
+    /// The autoencoder's encoder: `depth` [1, 1, H, W] in [-1, 1] → `latent`.
     pub vae_encoder: PathBuf,
+    /// The autoencoder's decoder: `latent` → `depth` [1, 1, H, W] in [-1, 1].
     pub vae_decoder: PathBuf,
+    /// The denoiser: `sample` [z_t, z_c], `timestep` and `guidance_*` → `model_output`.
     pub unet: PathBuf,
+    /// diffusers' `DDIMScheduler` config the U-Net was trained with.
     pub scheduler_config: PathBuf,
+    /// Metres ↔ the autoencoder's range ([`DepthNormalization`]).
     pub depth_normalization: PathBuf,
 }
 
 impl ModelFiles {
+    /// The files of a model directory, by the contract's names.
     pub fn in_dir(dir: &Path) -> Self {
         ModelFiles {
             vae_encoder: dir.join("vae_encoder.onnx"),
@@ -89,8 +117,11 @@ impl ModelFiles {
 /// Time spent per part of one refinement.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Timing {
+    /// Encoding the radar depth into the conditioning latent.
     pub encode: Duration,
+    /// Every DDIM step of the U-Net.
     pub denoise: Duration,
+    /// Decoding the final latent into depth.
     pub decode: Duration,
 }
 
@@ -113,7 +144,9 @@ pub struct Diffusion<M> {
     zero_guidance: Vec<Vec<f32>>,
 }
 
+/// The models read and checked, not yet optimised.
 pub type CheckedModels = Diffusion<ModelFile>;
+/// The models ready to refine depth.
 pub type DepthDiffusion = Diffusion<Model>;
 
 impl CheckedModels {
@@ -204,6 +237,7 @@ impl<M> Diffusion<M> {
         self.guidance.iter().map(|(_, s)| s.len()).sum()
     }
 
+    /// The DDIM timesteps a refinement evaluates the U-Net at, from the noisiest.
     pub fn timesteps(&self) -> &[usize] {
         self.ddim.timesteps()
     }

@@ -6,39 +6,64 @@
 use serde::Deserialize;
 use std::path::Path;
 
+/// Why a scheduler config cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum SchedulerError {
+    /// The config file is unreadable, malformed, or asks for what is not supported.
     #[error("{path}: {message}")]
-    Config { path: String, message: String },
+    Config {
+        /// The file.
+        path: String,
+        /// What is wrong with it, with the key.
+        message: String,
+    },
+    /// The config's values do not make a schedule.
     #[error("{0}")]
     Invalid(String),
     /// The node's `steps` param does not fit the scheduler's training timesteps.
     #[error("steps = {steps}: must be 1 … num_train_timesteps ({max})")]
-    Steps { steps: usize, max: usize },
+    Steps {
+        /// The steps asked for.
+        steps: usize,
+        /// The scheduler's training timesteps.
+        max: usize,
+    },
 }
 
+/// How the betas run over the training timesteps (diffusers' `beta_schedule`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BetaSchedule {
+    /// Evenly from `beta_start` to `beta_end`.
     Linear,
+    /// Evenly in √β, squared (Stable Diffusion's).
     ScaledLinear,
+    /// The cosine schedule of Nichol & Dhariwal (2021), capped at 0.999.
     #[serde(rename = "squaredcos_cap_v2")]
     SquaredCosCapV2,
 }
 
+/// What the model predicts (diffusers' `prediction_type`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Prediction {
+    /// The noise ε.
     Epsilon,
+    /// The velocity v = √ᾱ·ε − √(1−ᾱ)·x₀.
     VPrediction,
+    /// The clean sample x₀.
     Sample,
 }
 
+/// Where the inference timesteps fall (diffusers' `timestep_spacing`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Spacing {
+    /// Multiples of T / steps from 0, plus `steps_offset`.
     Leading,
+    /// Counted back from T by T / steps.
     Trailing,
+    /// Evenly from 0 to T − 1, rounded.
     Linspace,
 }
 
@@ -47,18 +72,31 @@ pub enum Spacing {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default)]
 pub struct SchedulerConfig {
+    /// T, the timesteps the model was trained on.
     pub num_train_timesteps: usize,
+    /// The first beta of a linear or scaled-linear schedule.
     pub beta_start: f64,
+    /// The last beta of a linear or scaled-linear schedule.
     pub beta_end: f64,
+    /// How the betas run from `beta_start` to `beta_end`.
     pub beta_schedule: BetaSchedule,
+    /// What the model predicts.
     pub prediction_type: Prediction,
+    /// Where the inference timesteps fall.
     pub timestep_spacing: Spacing,
+    /// Added to every `leading` timestep.
     pub steps_offset: usize,
+    /// The last step goes to ᾱ = 1 (else to ᾱ of timestep 0).
     pub set_alpha_to_one: bool,
+    /// Clip the predicted x₀ to ±`clip_sample_range`.
     pub clip_sample: bool,
+    /// The bound of `clip_sample`.
     pub clip_sample_range: f64,
+    /// Rescale the betas to zero terminal SNR (Lin et al. 2024).
     pub rescale_betas_zero_snr: bool,
+    /// Dynamic thresholding; refused (pixel-space models only).
     pub thresholding: bool,
+    /// Betas given one per training timestep, instead of a schedule.
     pub trained_betas: Option<Vec<f64>>,
 }
 
@@ -83,6 +121,7 @@ impl Default for SchedulerConfig {
 }
 
 impl SchedulerConfig {
+    /// Read and check a diffusers `scheduler_config.json`; errors name the key.
     pub fn from_file(path: &Path) -> Result<Self, SchedulerError> {
         let fail = |message: String| SchedulerError::Config {
             path: path.display().to_string(),
@@ -115,6 +154,7 @@ pub struct Ddim {
 }
 
 impl Ddim {
+    /// The sampler of `config` for `steps` inference steps (1 … T).
     pub fn new(config: SchedulerConfig, steps: usize) -> Result<Self, SchedulerError> {
         let t = config.num_train_timesteps;
         if steps == 0 || steps > t {
@@ -201,6 +241,7 @@ impl Ddim {
         &self.timesteps
     }
 
+    /// The config it was made from.
     pub fn config(&self) -> &SchedulerConfig {
         &self.config
     }
