@@ -33,11 +33,13 @@ pub fn back_project(
 /// Mean nearest-neighbour distances in both directions between two clouds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CloudDistances {
-    /// Mean squared distance from each point of `a` to its nearest point of `b`, and back.
+    /// Mean squared distance from each point of `a` to its nearest point of `b`.
     pub mean_sq_ab: f64,
+    /// Mean squared distance from each point of `b` to its nearest point of `a`.
     pub mean_sq_ba: f64,
-    /// Mean (unsquared) distance, both ways.
+    /// Mean (unsquared) distance from `a` to `b`.
     pub mean_ab: f64,
+    /// Mean (unsquared) distance from `b` to `a`.
     pub mean_ba: f64,
 }
 

@@ -17,10 +17,18 @@
 //!
 //! Frames a metric cannot honestly describe are flagged, never zeroed: no ground truth,
 //! predictions with missing (non-finite) pixels, constant predictions.
+//!
+//! The node that computes them on a graph's frames is the [`node`] module; `main` only hands
+//! its contract, validation hook and body to `run_node_validated`, and
+//! `tests/in_process.rs` runs them in process through `gradeflow_core::testing`.
+
+#![warn(missing_docs)]
 
 pub mod cloud;
 #[cfg(feature = "lpips")]
 pub mod lpips;
+mod lpips_param;
+pub mod node;
 pub mod ssim;
 pub mod summary;
 
@@ -29,13 +37,19 @@ use gradeflow_eval::{Flag, FrameMetrics, Metric};
 /// `[fx, fy, cx, cy]` in pixels, the camera's `intrinsics` tensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
+    /// Focal length along x (pixels).
     pub fx: f32,
+    /// Focal length along y (pixels).
     pub fy: f32,
+    /// Principal point, x (pixels).
     pub cx: f32,
+    /// Principal point, y (pixels).
     pub cy: f32,
 }
 
 impl Intrinsics {
+    /// The intrinsics of an `intrinsics` tensor; `None` unless it is four values with
+    /// positive focal lengths.
     pub fn from_slice(k: &[f32]) -> Option<Self> {
         match *k {
             [fx, fy, cx, cy] if fx > 0.0 && fy > 0.0 => Some(Intrinsics { fx, fy, cx, cy }),
@@ -44,6 +58,7 @@ impl Intrinsics {
     }
 }
 
+/// How the metrics are computed.
 #[derive(Debug, Clone, Copy)]
 pub struct MetricsConfig {
     /// Upper end of the [0, max] range that SSIM and GE normalise by, and the depth a

@@ -3,23 +3,23 @@
 //! param is refused) and nothing links the ONNX runtime; both builds offer the same types,
 //! so the node's body has no feature switches.
 
+use crate::MetricsConfig;
 use gradeflow_core::prelude::*;
-use gradeflow_metrics::MetricsConfig;
 use std::path::Path;
 
 /// The network as `--validate` leaves it: read and checked, not yet optimised.
 #[cfg(feature = "lpips")]
-pub struct Checked(gradeflow_metrics::lpips::Lpips<gradeflow_onnx::ModelFile>);
+pub struct Checked(crate::lpips::Lpips<gradeflow_onnx::ModelFile>);
 
 /// The network, ready to score frames.
 #[cfg(feature = "lpips")]
-pub struct Runner(gradeflow_metrics::lpips::Lpips);
+pub struct Runner(crate::lpips::Lpips);
 
 #[cfg(feature = "lpips")]
 impl Checked {
     /// Read the network the `lpips` param names.
     pub fn read(path: &Path) -> Result<Checked, Refusal> {
-        gradeflow_metrics::lpips::Lpips::read(path)
+        crate::lpips::Lpips::read(path)
             .map(Checked)
             .map_err(|e| e.refusal("lpips"))
     }

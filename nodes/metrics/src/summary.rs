@@ -22,14 +22,17 @@ struct SortedGroup {
     values: BTreeMap<Metric, Vec<f64>>,
 }
 
+/// One group's running quartiles, as the node's documents and report give them.
 #[derive(Debug, Clone, Serialize)]
 pub struct GroupSummary {
+    /// Frames in the group so far.
     pub frames: usize,
     /// By metric name (the report's keys), every metric, `None` where it has no values.
     pub metrics: BTreeMap<&'static str, Option<Quartiles>>,
 }
 
 impl Summary {
+    /// Count a frame of stratum `condition` with metrics `m` in every group it belongs to.
     pub fn add(&mut self, condition: Condition, m: &FrameMetrics) {
         if !m.flags.is_empty() {
             self.flagged += 1;
@@ -46,6 +49,7 @@ impl Summary {
         }
     }
 
+    /// Frames added so far.
     pub fn frames(&self) -> usize {
         self.group_values(Group::All).frames
     }
@@ -63,6 +67,7 @@ impl Summary {
         &self.groups[i]
     }
 
+    /// The quartiles of every metric over group `g`'s frames.
     pub fn group(&self, g: Group) -> GroupSummary {
         let sorted = self.group_values(g);
         GroupSummary {
