@@ -7,6 +7,7 @@ use gradeflow_core::tensor::{DType, TensorHeader};
 use serde::Serialize;
 use zenoh::bytes::Encoding;
 
+/// One encoding of a port's tensors, published under a key of its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Format {
     /// Our header and the payload bytes (`gradeflow_core::wire`).
@@ -26,6 +27,7 @@ pub const TENSOR_SCHEMA: &str = "gradeflow.tensor.v1";
 pub const JSON_MAX_ELEMENTS: usize = 4096;
 
 impl Format {
+    /// The last chunk of the format's key (`…/image`); `None` for raw, the port's own key.
     pub fn suffix(self) -> Option<&'static str> {
         match self {
             Format::Raw => None,
@@ -35,12 +37,15 @@ impl Format {
         }
     }
 
+    /// The format whose key ends in `s`.
     pub fn from_suffix(s: &str) -> Option<Format> {
         [Format::RosImage, Format::Preview, Format::Json]
             .into_iter()
             .find(|f| f.suffix() == Some(s))
     }
 
+    /// The format a `formats` or `max_hz` param names (`raw`, `image`, `preview`, `json`,
+    /// and the aliases `ros_image`, `png`).
     pub fn from_name(s: &str) -> Option<Format> {
         match s {
             "raw" => Some(Format::Raw),
@@ -51,6 +56,7 @@ impl Format {
         }
     }
 
+    /// The Zenoh encoding its samples carry.
     pub fn encoding(self) -> Encoding {
         match self {
             Format::Raw => Encoding::ZENOH_BYTES.with_schema(TENSOR_SCHEMA),

@@ -1,4 +1,4 @@
-//! `gradeflow-bridge-import`: the receiving end of a multi-host link (the supervisor adds it
+//! The `gradeflow-bridge-import` node: the receiving end of a multi-host link (the supervisor adds it
 //! as `@import`). It subscribes to the outputs of other hosts that nodes here read and
 //! publishes each into local shared memory under its producer's own service, with the
 //! producer's frame id, acquisition time and flags. Frames lost on the way (gaps in the
@@ -9,40 +9,43 @@
 //! file, so no other peer can reach the session that writes into the graph. Access
 //! control is enforced where peers connect in (exports, bridges), which is also the only
 //! side that learns a connecting peer's user name.
+//!
+//! The node is its [`contract`] and its body [`run`].
 
-use gradeflow_bridge::keys;
-use gradeflow_bridge::session::ZenohOptions;
+use crate::keys;
+use crate::session::ZenohOptions;
 use gradeflow_core::prelude::*;
 use gradeflow_core::wire;
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::sync::mpsc;
 use std::time::Duration;
 use zenoh::Wait;
 
+/// The node's params.
 #[derive(Params)]
-struct ImportParams {
+pub struct ImportParams {
     /// ports (node/output) of other hosts to republish here
-    imports: Vec<String>,
+    pub imports: Vec<String>,
     /// Zenoh endpoints of the producing hosts
     #[param(default)]
-    connect: Vec<String>,
+    pub connect: Vec<String>,
     /// Zenoh json5 config file, relative to the graph
     #[param(path, need_not_exist)]
-    zenoh_config: Option<PathBuf>,
+    pub zenoh_config: Option<PathBuf>,
     /// messages held between Zenoh and shared memory; when full, Zenoh back-pressure reaches
     /// the sender
     #[param(min = 1.0, default = 8)]
-    queue: usize,
+    pub queue: usize,
 }
 
-fn main() -> ExitCode {
-    let contract = Contract::new(
+/// What the node accepts: no inputs; it publishes on behalf of the remote producers of the
+/// ports it imports.
+pub fn contract() -> Contract {
+    Contract::new(
         "gradeflow-bridge-import",
         "publishes outputs of other hosts, received over Zenoh, into this host's graph",
     )
-    .params::<ImportParams>();
-    run_node(contract, import)
+    .params::<ImportParams>()
 }
 
 struct Port {
@@ -53,7 +56,11 @@ struct Port {
     ended: bool,
 }
 
-fn import(ctx: &mut NodeContext) -> Result<()> {
+/// Subscribe to every imported port over Zenoh (announcing each with a liveliness token,
+/// which the sending host waits for) and republish what arrives under its producer's
+/// service, until every port has ended or the node is stopped. Lost and malformed messages
+/// are counted as dropped.
+pub fn run(ctx: &mut NodeContext) -> Result<()> {
     let ImportParams {
         imports,
         connect,

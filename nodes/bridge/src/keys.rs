@@ -15,10 +15,12 @@
 
 use crate::encode::Format;
 
+/// The key of a port's raw tensors.
 pub fn port_key(graph: &str, port: &str) -> String {
     format!("gradeflow/{graph}/{port}")
 }
 
+/// The key of a port's tensors in `format`.
 pub fn format_key(graph: &str, port: &str, format: Format) -> String {
     match format.suffix() {
         Some(s) => format!("gradeflow/{graph}/{port}/{s}"),
@@ -26,18 +28,22 @@ pub fn format_key(graph: &str, port: &str, format: Format) -> String {
     }
 }
 
+/// The key that answers queries for the latest sample of `key`.
 pub fn latest_key(key: &str) -> String {
     format!("{key}/latest")
 }
 
+/// The key that answers node health queries.
 pub fn status_key(graph: &str) -> String {
     format!("gradeflow/{graph}/@status")
 }
 
+/// The liveliness token of a running node.
 pub fn alive_key(graph: &str, node: &str) -> String {
     format!("gradeflow/{graph}/@alive/{node}")
 }
 
+/// The liveliness token by which `host`'s link announces that it reads `port`.
 pub fn import_key(graph: &str, port: &str, host: &str) -> String {
     format!("gradeflow/{graph}/@import/{port}/{host}")
 }

@@ -10,10 +10,14 @@ use std::path::PathBuf;
 /// The endpoint a monitoring bridge listens on unless told otherwise.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
+/// How to open a session: the params a bridge or link takes.
 #[derive(Debug, Clone, Default)]
 pub struct ZenohOptions {
+    /// A Zenoh json5 config file, replacing the loopback-only defaults.
     pub config: Option<PathBuf>,
+    /// Endpoints to listen on (replacing the config's).
     pub listen: Vec<String>,
+    /// Endpoints to connect to (replacing the config's).
     pub connect: Vec<String>,
 }
 
@@ -22,6 +26,8 @@ fn json_list(v: &[String]) -> String {
 }
 
 impl ZenohOptions {
+    /// The session's config: the file's, else a loopback-only peer without multicast, with
+    /// `listen` and `connect` applied.
     pub fn config(&self) -> Result<zenoh::Config> {
         let mut c = match &self.config {
             Some(p) => zenoh::Config::from_file(p)
@@ -73,10 +79,12 @@ impl ZenohOptions {
         Ok(config)
     }
 
+    /// Open a session of [`outbound_only_config`](Self::outbound_only_config).
     pub fn open_outbound_only(&self) -> Result<zenoh::Session> {
         open(self.outbound_only_config()?, self)
     }
 
+    /// Open a session of [`config`](Self::config).
     pub fn open(&self) -> Result<zenoh::Session> {
         open(self.config()?, self)
     }

@@ -9,27 +9,39 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
+/// One node's health, from its latest statistics record.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct NodeHealth {
     /// The process is running and has not finished.
     pub alive: bool,
+    /// The node has finished (its inputs ended, or its frame limit was reached).
     pub finished: bool,
+    /// The process id.
     pub pid: u32,
     /// Restarts so far (the current process's epoch).
     pub restarts: u32,
+    /// Frames the node has processed.
     pub frames: u64,
+    /// Its frame rate over the last interval.
     pub hz: f64,
+    /// Median latency (ms).
     pub latency_p50_ms: f64,
+    /// 99th-percentile latency (ms).
     pub latency_p99_ms: f64,
+    /// Frames it dropped, for any reason.
     pub dropped: u64,
 }
 
+/// A host's report on its nodes, what `@status` answers.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct Status {
+    /// The graph's name.
     pub graph: String,
     /// The host this report comes from (multi-host graphs).
     pub host: Option<String>,
+    /// When the report was made (ns since the UNIX epoch).
     pub time_ns: u64,
+    /// Each local node's health, by id.
     pub nodes: BTreeMap<String, NodeHealth>,
 }
 
