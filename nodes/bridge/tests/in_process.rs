@@ -259,8 +259,12 @@ fn a_link_waits_for_its_importing_host_then_forwards_every_frame_and_the_end() -
         .param("listen", vec![endpoint.clone()])
         .param("importers", importers["x"].clone())
         .input("x", DType::F32, fixed(&[3]));
-    for id in 0..20 {
-        let flags = if id % 3 == 0 { flags::DEGRADED } else { 0 };
+    for id in 0..20u64 {
+        let flags = if id.is_multiple_of(3) {
+            flags::DEGRADED
+        } else {
+            0
+        };
         test = test.feed_slice("x", meta(100 + id, flags), &[3], &[id as f32, 1.0, 2.0]);
     }
     const LATE: Duration = Duration::from_millis(300);
@@ -304,8 +308,12 @@ fn a_link_waits_for_its_importing_host_then_forwards_every_frame_and_the_end() -
         "forwarding began after {served:?}, before the importer was there"
     );
     assert_eq!(frames.len(), 20, "lossless");
-    for (i, (h, payload)) in (0..).zip(&frames) {
-        let flags = if i % 3 == 0 { flags::DEGRADED } else { 0 };
+    for (i, (h, payload)) in (0u64..).zip(&frames) {
+        let flags = if i.is_multiple_of(3) {
+            flags::DEGRADED
+        } else {
+            0
+        };
         assert_eq!(
             (h.frame_id, h.acq_time_ns, h.flags, h.seq),
             (100 + i, meta(100 + i, 0).acq_time_ns, flags, i),
@@ -390,7 +398,7 @@ fn message(seq: u64, frame_id: u64, dtype: DType, shape: &[u64], payload: &[u8])
     h.seq = seq;
     h.frame_id = frame_id;
     h.acq_time_ns = meta(frame_id, 0).acq_time_ns;
-    h.flags = if frame_id % 2 == 0 {
+    h.flags = if frame_id.is_multiple_of(2) {
         flags::DEGRADED
     } else {
         0
@@ -466,11 +474,15 @@ fn an_import_republishes_remote_frames_under_their_producer_and_counts_what_was_
     let x = ran.frames("far/x")?;
     assert_eq!(x.len(), 3);
     for (frame, (id, values)) in x.iter().zip([
-        (10, [1.0, 2.0, 3.0]),
+        (10u64, [1.0, 2.0, 3.0]),
         (11, [4.0, 5.0, 6.0]),
         (13, [7.0, 8.0, 9.0]),
     ]) {
-        let flags = if id % 2 == 0 { flags::DEGRADED } else { 0 };
+        let flags = if id.is_multiple_of(2) {
+            flags::DEGRADED
+        } else {
+            0
+        };
         assert_eq!(
             frame.meta(),
             meta(id, flags),
