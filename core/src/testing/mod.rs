@@ -83,7 +83,7 @@ use crate::graph::{AlignPolicy, Dim, Graph, OutputSpec, Overflow};
 use crate::node::{AlignedBytes, Capture, FedFrame, FrameMeta, NodeContext};
 use crate::stats::NodeStats;
 use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::PathBuf;
 use toml::{Table, Value};
 
@@ -132,6 +132,7 @@ pub struct NodeTest {
     params: Table,
     inputs: BTreeMap<String, (OutputSpec, Delivery)>,
     outputs: BTreeMap<String, OutputSpec>,
+    omitted: BTreeSet<String>,
     feed: BTreeMap<String, Vec<Fed>>,
     align: Option<(u64, AlignPolicy)>,
     frame_limit: Option<u64>,
@@ -149,6 +150,7 @@ impl NodeTest {
             params: Table::new(),
             inputs: BTreeMap::new(),
             outputs: BTreeMap::new(),
+            omitted: BTreeSet::new(),
             feed: BTreeMap::new(),
             align: None,
             frame_limit: None,
@@ -209,6 +211,15 @@ impl NodeTest {
     /// [`output`](Self::output) with the whole declaration (`max_bytes`).
     pub fn output_with(mut self, name: &str, spec: OutputSpec) -> Self {
         self.outputs.insert(name.into(), spec);
+        self
+    }
+
+    /// Leave output `name` out of the node's graph entry, as a graph that does not declare
+    /// one of the contract's optional outputs; otherwise every output whose dtype and shape
+    /// the contract fixes (or takes from an input) is declared.
+    pub fn without_output(mut self, name: &str) -> Self {
+        self.outputs.remove(name);
+        self.omitted.insert(name.into());
         self
     }
 
@@ -343,7 +354,7 @@ impl NodeTest {
     ) -> Result<BTreeMap<String, OutputSpec>> {
         let mut outputs = self.outputs.clone();
         for port in &self.contract.outputs {
-            if outputs.contains_key(&port.name) {
+            if outputs.contains_key(&port.name) || self.omitted.contains(&port.name) {
                 continue;
             }
             let same = port.same_as.as_ref().and_then(|i| inputs.get(i));

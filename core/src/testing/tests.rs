@@ -203,3 +203,28 @@ fn a_source_stops_at_the_frame_limit() {
     assert!(run.ended("out").unwrap());
     assert!(run.frames("nope").is_err());
 }
+
+#[test]
+fn an_optional_output_can_be_left_out_of_the_graph() {
+    let contract = Contract::new("maybe", "an optional second output")
+        .output(PortContract::new("out").dtype(DType::U8).shape(fixed(&[1])))
+        .output(
+            PortContract::new("extra")
+                .dtype(DType::U8)
+                .shape(fixed(&[1]))
+                .optional(),
+        );
+    let declared = |ctx: &mut NodeContext| -> Result<()> {
+        let out = ctx.output("out")?;
+        let has_extra = ctx.spec().outputs.contains_key("extra");
+        out.publish_slice(meta(0), &[1], &[u8::from(has_extra)])
+    };
+    let both = NodeTest::new(contract.clone()).run(declared).unwrap();
+    assert_eq!(both.frames("out").unwrap()[0].bytes(), [1]);
+    let one = NodeTest::new(contract)
+        .without_output("extra")
+        .run(declared)
+        .unwrap();
+    assert_eq!(one.frames("out").unwrap()[0].bytes(), [0]);
+    assert!(one.frames("extra").is_err(), "not in the test's graph");
+}
