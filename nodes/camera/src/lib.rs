@@ -8,24 +8,40 @@
 //!   Smoke degrades only the RGB image, never the depth or the radar.
 //! - An IR particle-sensor reading stands in for the paper's MAX30105: light smoke below
 //!   2000, medium up to 4000, heavy above.
+//!
+//! The `gradeflow-camera` node is [`contract`] and [`run`] (the `node` module), which
+//! `main` runs and `tests/in_process.rs` runs in the test process; [`replay`] reads the
+//! image sequences its `replay` mode plays.
 
+#![warn(missing_docs)]
+
+mod node;
 pub mod replay;
+
+pub use node::{CameraParams, contract, run};
 
 use gradeflow_scene::{Ray, Snapshot, Vec3};
 use noise::{NoiseFn, Perlin};
 
-/// IR sensor thresholds of the paper's smoke strata.
+/// IR sensor thresholds of the paper's smoke strata: below this is light smoke.
 pub const IR_LIGHT_MAX: f32 = 2000.0;
+/// Below this (and from [`IR_LIGHT_MAX`]) is medium smoke; from here on, heavy.
 pub const IR_MEDIUM_MAX: f32 = 4000.0;
 
 /// Pinhole intrinsics in pixels; the optical axis is the sensor frame's forward (y) axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// Focal length along x, in pixels.
     pub fx: f32,
+    /// Focal length along y, in pixels.
     pub fy: f32,
+    /// Principal point, x (pixels from the left edge).
     pub cx: f32,
+    /// Principal point, y (pixels from the top edge).
     pub cy: f32,
 }
 
@@ -61,14 +77,18 @@ impl Intrinsics {
 /// Smoke at one frame: mean extinction β (1/m) and where the Perlin field is sampled.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Smoke {
+    /// Mean extinction coefficient β in 1/m (0 = clear air).
     pub beta: f32,
     /// Airlight, linear RGB.
     pub airlight: [f32; 3],
+    /// Scene time in seconds, which drifts the density field.
     pub time_s: f32,
+    /// Seed of the Perlin density field.
     pub seed: u32,
 }
 
 impl Smoke {
+    /// No smoke, with the default grey airlight.
     pub const CLEAR: Smoke = Smoke {
         beta: 0.0,
         airlight: [0.8, 0.8, 0.8],
@@ -109,12 +129,15 @@ pub struct Rendered {
     pub clear: Vec<u8>,
     /// Row-major `[height, width]` z-depth in metres, NaN where invalid.
     pub depth: Vec<f32>,
+    /// The IR particle reading of this frame's smoke ([`Smoke::ir_reading`]).
     pub ir: f32,
     /// Mean transmission over valid pixels (1 = clear).
     pub mean_transmission: f32,
 }
 
+/// A pinhole camera with a depth limit, and the surface texture it renders.
 pub struct Camera {
+    /// Its intrinsics.
     pub intrinsics: Intrinsics,
     /// Depths beyond this are invalid (by default the radar's unambiguous range).
     pub max_depth: f32,
@@ -140,6 +163,7 @@ fn to_srgb(x: f32) -> u8 {
 }
 
 impl Camera {
+    /// A camera of `intrinsics` whose depth is invalid beyond `max_depth` metres.
     pub fn new(intrinsics: Intrinsics, max_depth: f32) -> Camera {
         Camera {
             intrinsics,
@@ -155,6 +179,7 @@ impl Camera {
         (smoke, rendered)
     }
 
+    /// Render `scene` through `smoke`: RGB with and without it, z-depth, the smoke reading.
     pub fn render(&self, scene: &Snapshot, smoke: &Smoke) -> Rendered {
         let k = &self.intrinsics;
         let n = k.width * k.height;

@@ -11,13 +11,23 @@ use std::path::{Path, PathBuf};
 /// Errors name the file; timestamp files are read as the radar's recordings are.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
+    /// A file or directory cannot be read.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file or directory.
         path: PathBuf,
+        /// Why it cannot be read.
         source: std::io::Error,
     },
+    /// A file is not what a sequence needs.
     #[error("{}: {message}", path.display())]
-    Invalid { path: PathBuf, message: String },
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The `ts` file is not a valid timestamp file.
     #[error(transparent)]
     Timestamps(#[from] gradeflow_radar::recording::RecordingError),
 }
@@ -29,13 +39,17 @@ fn invalid(path: &Path, message: impl Into<String>) -> ReplayError {
     }
 }
 
+/// An image sequence: its images in name order and their capture times.
 pub struct ImageSequence {
     dir: PathBuf,
     files: Vec<PathBuf>,
+    /// Capture time of each image, seconds (any epoch, the radar's `ts` one).
     pub timestamps: Vec<f64>,
 }
 
 impl ImageSequence {
+    /// Open the sequence in `dir`: its `.png`/`.jpg` files and a `ts` file with one
+    /// timestamp per image.
     pub fn open(dir: &Path) -> Result<ImageSequence, ReplayError> {
         let rd = std::fs::read_dir(dir).map_err(|source| ReplayError::Io {
             path: dir.to_path_buf(),
@@ -77,10 +91,12 @@ impl ImageSequence {
         })
     }
 
+    /// How many images it holds.
     pub fn len(&self) -> usize {
         self.files.len()
     }
 
+    /// Whether it holds no image (never, once opened).
     pub fn is_empty(&self) -> bool {
         self.files.is_empty()
     }
@@ -113,6 +129,7 @@ impl ImageSequence {
         Ok(img.into_raw())
     }
 
+    /// The sequence's directory.
     pub fn dir(&self) -> &Path {
         &self.dir
     }
