@@ -7,23 +7,35 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 use std::time::Duration;
 
+/// Why configuring the radar stopped: the port, the profile file, or the line that failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
+    /// The serial port cannot be opened.
     #[error("{port}: {source}")]
     Open {
+        /// The port (e.g. `/dev/ttyACM0`).
         port: String,
+        /// Why it cannot be opened.
         source: serialport::Error,
     },
+    /// The profile file cannot be read.
     #[error("{}: {source}", path.display())]
     Profile {
+        /// The profile file.
         path: std::path::PathBuf,
+        /// Why it cannot be read.
         source: std::io::Error,
     },
+    /// A command was refused, went unanswered, or could not be sent.
     #[error("{port}: line {line} `{command}`: {message}")]
     Command {
+        /// The port.
         port: String,
+        /// The command's line in the profile (from 1).
         line: usize,
+        /// The command as sent.
         command: String,
+        /// What went wrong.
         message: String,
     },
 }

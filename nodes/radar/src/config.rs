@@ -16,7 +16,9 @@ pub struct FmcwConfig {
     pub samples: usize,
     /// Chirp loops per frame (slow time); each loop fires every TX once.
     pub loops: usize,
+    /// Transmitters, fired one after another in each loop (TDM-MIMO).
     pub tx: usize,
+    /// Receivers, all sampled at once.
     pub rx: usize,
     /// Idle time before each chirp in s.
     pub idle_s: f64,
@@ -74,6 +76,7 @@ impl FmcwConfig {
         self.slope_hz_per_s * self.samples as f64 / self.sample_rate
     }
 
+    /// Range bin size in metres, c / 2B.
     pub fn range_resolution(&self) -> f64 {
         C / (2.0 * self.bandwidth())
     }
@@ -100,14 +103,17 @@ impl FmcwConfig {
                 * (self.adc_start_s + 0.5 * self.samples as f64 / self.sample_rate)
     }
 
+    /// Wavelength at [`centre_hz`](Self::centre_hz), in metres.
     pub fn wavelength(&self) -> f64 {
         C / self.centre_hz()
     }
 
+    /// Doppler bin size in m/s: λ / (2 · loops · loop time).
     pub fn velocity_resolution(&self) -> f64 {
         self.wavelength() / (2.0 * self.loops as f64 * self.loop_s())
     }
 
+    /// Largest unambiguous radial speed in m/s, λ / (4 · loop time).
     pub fn max_velocity(&self) -> f64 {
         self.wavelength() / (4.0 * self.loop_s())
     }

@@ -15,9 +15,12 @@
 
 use gradeflow_fft::{Complex32, FftError, iq_from_iiqq_into};
 
+/// Which words of each group of four hold I, and which Q.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LaneOrder {
+    /// `Q0 Q1 I0 I1` (mmWave SDK CLI profiles, red-rover, xwr, this project's simulator).
     QFirst,
+    /// `I0 I1 Q0 Q1` (mmWave Studio).
     IFirst,
 }
 
@@ -25,6 +28,7 @@ impl LaneOrder {
     /// The names a node param takes.
     pub const NAMES: [&str; 2] = ["q_first", "i_first"];
 
+    /// The order a node param names (one of [`Self::NAMES`]).
     pub fn from_name(name: &str) -> Option<LaneOrder> {
         match name {
             "q_first" => Some(LaneOrder::QFirst),

@@ -12,15 +12,25 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
+/// A recording's file that cannot be read, or is not what the format says.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
+    /// The file cannot be read.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
+        /// Why it cannot be read.
         source: std::io::Error,
     },
+    /// The file is malformed or disagrees with the others.
     #[error("{}: {message}", path.display())]
-    Invalid { path: PathBuf, message: String },
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
 }
 
 fn invalid(path: &Path, message: impl Into<String>) -> RecordingError {
@@ -43,7 +53,9 @@ pub struct Recording {
     iq: File,
     /// int16 values per frame.
     frame_len: usize,
+    /// The int16 shape of one frame, `[chirps, tx, rx, 2·samples]`.
     pub frame_shape: Vec<usize>,
+    /// Frames in the recording.
     pub frames: usize,
     /// Acquisition time of each frame in seconds since the UNIX epoch (when recorded).
     pub timestamps: Option<Vec<f64>>,

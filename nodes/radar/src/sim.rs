@@ -27,21 +27,26 @@ pub struct Scatterer {
     pub range: f64,
     /// Radial speed in m/s, positive when receding.
     pub radial_velocity: f64,
-    /// Direction cosines: u = sin(az)·cos(el) (az positive right), w = sin(el) (up).
+    /// Direction cosine u = sin(az)·cos(el), azimuth positive right.
     pub u: f64,
+    /// Direction cosine w = sin(el), elevation positive up.
     pub w: f64,
-    /// Received amplitude in ADC counts (before noise), and a phase offset.
+    /// Received amplitude in ADC counts (before noise).
     pub amplitude: f64,
+    /// Phase offset in radians (the patch's speckle).
     pub phase: f64,
 }
 
 /// How the scene is turned into scatterers and the scatterers into ADC counts.
 #[derive(Debug, Clone)]
 pub struct SimParams {
-    /// Ray grid over the radar's field of view (azimuth × elevation).
+    /// Rays across the field of view in azimuth.
     pub rays_az: usize,
+    /// Rays across the field of view in elevation.
     pub rays_el: usize,
+    /// Half the field of view in azimuth, degrees.
     pub fov_az_deg: f64,
+    /// Half the field of view in elevation, degrees.
     pub fov_el_deg: f64,
     /// ADC counts of a 1 m² normal-incidence reflector (σ = 1) at 1 m on boresight.
     pub gain: f64,
@@ -176,14 +181,17 @@ pub struct Synthesizer {
 /// Samples clipped at the ADC's int16 range, counted so saturation is visible.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct FrameReport {
+    /// I or Q values beyond the int16 range, clamped.
     pub clipped: u64,
 }
 
 impl Synthesizer {
+    /// A synthesiser of frames of `cfg`.
     pub fn new(cfg: FmcwConfig) -> Synthesizer {
         Synthesizer { cfg, oversample: 4 }
     }
 
+    /// The configuration it synthesises.
     pub fn config(&self) -> &FmcwConfig {
         &self.cfg
     }

@@ -47,6 +47,7 @@ pub const MAX_FILL_FRAMES: u64 = 4;
 pub struct Frame {
     /// Position in the capture: increases by one per emitted frame (see the module docs).
     pub index: u64,
+    /// Its raw ADC bytes, lost ones zero-filled.
     pub bytes: Vec<u8>,
     /// False when some of its bytes were lost and zero-filled.
     pub complete: bool,
@@ -72,7 +73,9 @@ pub struct CaptureStats {
     pub discarded_bytes: u64,
     /// Bytes zero-filled because their packets never arrived.
     pub lost_bytes: u64,
+    /// Frames emitted with every byte.
     pub frames_complete: u64,
+    /// Frames emitted with bytes zero-filled.
     pub frames_incomplete: u64,
     /// Resyncs on a byte count that jumped ahead by more than [`MAX_FILL_FRAMES`] frames.
     pub jumps: u64,
@@ -125,10 +128,12 @@ pub struct Assembler {
     /// When the first bytes of the current frame arrived.
     frame_time_ns: u64,
     held: Option<Held>,
+    /// What it has seen so far.
     pub stats: CaptureStats,
 }
 
 impl Assembler {
+    /// An assembler of frames of `frame_bytes` bytes (at least one).
     pub fn new(frame_bytes: usize) -> Assembler {
         assert!(frame_bytes > 0, "frames hold at least one byte");
         Assembler {
@@ -144,6 +149,7 @@ impl Assembler {
         }
     }
 
+    /// The size of the frames it emits.
     pub fn frame_bytes(&self) -> usize {
         self.frame_bytes
     }

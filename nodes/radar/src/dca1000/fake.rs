@@ -19,9 +19,11 @@ pub const PAYLOAD: usize = 1456;
 /// Probabilities per packet.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Faults {
+    /// Never sent.
     pub loss: f64,
     /// Held back and sent after the next packet.
     pub reorder: f64,
+    /// Sent twice.
     pub duplicate: f64,
     /// Cut to a random shorter length (possibly shorter than the header).
     pub truncate: f64,
@@ -30,16 +32,22 @@ pub struct Faults {
 /// What was sent, so a test can tell which frames had to arrive intact.
 #[derive(Debug, Default, Clone)]
 pub struct Sent {
+    /// Datagrams sent, duplicates included.
     pub packets: u64,
+    /// Bytes sent, headers included.
     pub bytes: u64,
     /// Frames that lost data to a fault (loss, reorder or truncation).
     pub damaged_frames: BTreeSet<u64>,
+    /// How long sending took.
     pub elapsed: Duration,
 }
 
+/// A stand-in for the card's data stream: frames cut into data packets as the FPGA cuts
+/// them, sent over UDP with the given faults.
 pub struct FakeDca1000 {
     socket: UdpSocket,
     dest: SocketAddr,
+    /// The faults applied to each packet.
     pub faults: Faults,
     /// Pace the stream at this many bits per second (`None`: as fast as possible).
     pub rate_bps: Option<f64>,
@@ -49,6 +57,8 @@ pub struct FakeDca1000 {
 }
 
 impl FakeDca1000 {
+    /// A card streaming to `dest` with `faults` at `rate_bps`; `seed` fixes which packets
+    /// the faults hit.
     pub fn new(
         dest: SocketAddr,
         faults: Faults,

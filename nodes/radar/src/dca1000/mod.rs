@@ -22,18 +22,23 @@ use std::time::Duration;
 
 /// Bytes before the payload of a data packet.
 pub const DATA_HEADER: usize = 10;
+/// The host port the card streams its data packets to.
 pub const DEFAULT_DATA_PORT: u16 = 4098;
+/// The card's (and by default the host's) configuration port.
 pub const DEFAULT_CONFIG_PORT: u16 = 4096;
 
 /// A parsed data packet.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DataPacket<'a> {
+    /// Sequence number, one more per packet the card sends.
     pub seq: u32,
     /// Stream offset of the first payload byte.
     pub offset: u64,
+    /// The raw ADC bytes it carries.
     pub payload: &'a [u8],
 }
 
+/// A data packet's header and payload; `None` when shorter than the header.
 pub fn parse_data_packet(buf: &[u8]) -> Option<DataPacket<'_>> {
     if buf.len() < DATA_HEADER {
         return None;
@@ -48,6 +53,7 @@ pub fn parse_data_packet(buf: &[u8]) -> Option<DataPacket<'_>> {
     })
 }
 
+/// Write a data packet of `payload` at stream `offset` into `out`, as the card sends it.
 pub fn encode_data_packet(seq: u32, offset: u64, payload: &[u8], out: &mut Vec<u8>) {
     out.clear();
     out.extend_from_slice(&seq.to_le_bytes());
@@ -70,19 +76,28 @@ pub fn bind_data_socket(addr: SocketAddr, recv_buffer: usize) -> io::Result<UdpS
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u16)]
 pub enum Command {
+    /// Reset the FPGA.
     ResetFpga = 0x01,
+    /// Reset the radar board.
     ResetRadar = 0x02,
+    /// Set the data format and capture mode.
     ConfigFpga = 0x03,
+    /// Start streaming.
     StartRecord = 0x05,
+    /// Stop streaming.
     StopRecord = 0x06,
+    /// Check that the card answers.
     SystemAlive = 0x09,
+    /// Set the packet size and the delay between packets.
     ConfigRecord = 0x0B,
+    /// Ask for the FPGA version.
     ReadFpgaVersion = 0x0E,
 }
 
 const CMD_HEADER: u16 = 0xA55A;
 const CMD_FOOTER: u16 = 0xEEAA;
 
+/// A command packet: header, command, payload length, payload, footer.
 pub fn encode_command(cmd: Command, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(8 + payload.len());
     out.extend_from_slice(&CMD_HEADER.to_le_bytes());
@@ -111,6 +126,7 @@ pub fn decode_reply(buf: &[u8]) -> Option<(u16, u16)> {
     (buf.len() == 8 && u(0) == CMD_HEADER && u(6) == CMD_FOOTER).then(|| (u(2), u(4)))
 }
 
+/// A reply packet to `cmd` with `status` (0 = done), as the card sends it.
 pub fn encode_reply(cmd: u16, status: u16) -> [u8; 8] {
     let mut out = [0u8; 8];
     out[0..2].copy_from_slice(&CMD_HEADER.to_le_bytes());
@@ -120,24 +136,45 @@ pub fn encode_reply(cmd: u16, status: u16) -> [u8; 8] {
     out
 }
 
+/// Why a command to the card failed, naming the card.
 #[derive(Debug, thiserror::Error)]
 pub enum ControlError {
+    /// The control socket failed.
     #[error("DCA1000 at {addr}: {source}")]
-    Io { addr: SocketAddr, source: io::Error },
+    Io {
+        /// The card.
+        addr: SocketAddr,
+        /// The socket's error.
+        source: io::Error,
+    },
+    /// No reply came.
     #[error("DCA1000 at {addr} did not answer {cmd:?} within {timeout:?}")]
     Timeout {
+        /// The card.
         addr: SocketAddr,
+        /// The command sent.
         cmd: Command,
+        /// How long the reply was waited for.
         timeout: Duration,
     },
+    /// The card answered with a non-zero status.
     #[error("DCA1000 at {addr} refused {cmd:?} (status {status})")]
     Refused {
+        /// The card.
         addr: SocketAddr,
+        /// The command sent.
         cmd: Command,
+        /// The status it answered.
         status: u16,
     },
+    /// The reply was not a reply packet.
     #[error("DCA1000 at {addr} sent a malformed reply to {cmd:?}")]
-    Malformed { addr: SocketAddr, cmd: Command },
+    Malformed {
+        /// The card.
+        addr: SocketAddr,
+        /// The command sent.
+        cmd: Command,
+    },
 }
 
 /// The control channel to a DCA1000.
@@ -148,6 +185,8 @@ pub struct Control {
 }
 
 impl Control {
+    /// A control socket bound at `bind` for the card at `card`, waiting `timeout` for
+    /// each reply.
     pub fn connect(
         bind: SocketAddr,
         card: SocketAddr,
@@ -163,6 +202,7 @@ impl Control {
         })
     }
 
+    /// Send `cmd` and wait for the card to acknowledge it.
     pub fn send(&self, cmd: Command, payload: &[u8]) -> Result<(), ControlError> {
         let addr = self.card;
         self.socket
@@ -208,6 +248,7 @@ impl Control {
         self.send(Command::StartRecord, &[])
     }
 
+    /// Stop the card's stream.
     pub fn stop(&self) -> Result<(), ControlError> {
         self.send(Command::StopRecord, &[])
     }

@@ -13,11 +13,13 @@ pub const STATS_EVERY: Duration = Duration::from_secs(5);
 /// The counters a capture reports: the assembler's and the receive thread's drops.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
 pub struct Counts {
+    /// The assembler's statistics.
     pub assembler: CaptureStats,
     /// Datagrams the receive thread dropped on a full channel.
     pub dropped: u64,
 }
 
+/// Logs a capture's statistics every [`STATS_EVERY`], and warns when packets are lost.
 pub struct Monitor {
     /// Counts at the last WARN.
     warned: Counts,
@@ -26,6 +28,7 @@ pub struct Monitor {
 }
 
 impl Monitor {
+    /// A monitor whose first statistics line is due [`STATS_EVERY`] after `now`.
     pub fn new(now: Instant) -> Monitor {
         Monitor {
             warned: Counts::default(),
