@@ -12,27 +12,44 @@
 //! 4. The points are projected into the camera's depth grid (z-depth in metres, nearest
 //!    return per pixel), optionally splatted and hole-filled: the same depth contract as the
 //!    learned models, so the node can stand in for them.
+//!
+//! The `gradeflow-cfar-depth` node is [`contract`] and [`run`] (the `node` module), which
+//! `main` runs and `tests/in_process.rs` runs in the test process.
+
+#![warn(missing_docs)]
+
+mod node;
+
+pub use node::{CfarDepthParams, contract, run};
 
 use gradeflow_fft::{AxisOptions, Complex32, Config, Processor};
 use gradeflow_radar::FmcwConfig;
 use std::f32::consts::PI;
 
+/// How the noise level around a cell is estimated from its training cells.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CfarKind {
+    /// The mean of both sides (CA-CFAR).
     CellAveraging,
+    /// The smaller of the two sides' means (CASO-CFAR, xwr's): a weak target next to a
+    /// strong clutter edge still passes.
     SmallestOf,
 }
 
+/// The detector's settings.
 #[derive(Debug, Clone)]
 pub struct CfarParams {
+    /// The noise estimate.
     pub kind: CfarKind,
-    /// Training and guard cells on each side, along range and along Doppler.
+    /// Training cells on each side, along range and along Doppler.
     pub train: (usize, usize),
+    /// Guard cells on each side, along range and along Doppler.
     pub guard: (usize, usize),
     /// Power over the noise estimate a cell needs, along range and along Doppler.
     pub threshold: (f32, f32),
-    /// Range bins skipped at the near and far ends.
+    /// Range bins skipped at the near end (the rig's self-return).
     pub skip_near: usize,
+    /// Range bins skipped at the far end (the band edge).
     pub skip_far: usize,
     /// Zero-padded azimuth FFT size.
     pub azimuth_fft: usize,
@@ -56,25 +73,37 @@ impl Default for CfarParams {
 /// A detected point in the sensor frame (x right, y forward, z up), metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Point {
+    /// Right of boresight.
     pub x: f32,
+    /// Forward: the z-depth the point has in the camera.
     pub y: f32,
+    /// Up.
     pub z: f32,
     /// Radial speed in m/s (positive receding).
     pub speed: f32,
+    /// Range–Doppler power of its cell, summed over the virtual array.
     pub power: f32,
 }
 
 /// Pinhole grid the depth image is rendered into (the camera's).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Focal length along x, in pixels.
     pub fx: f32,
+    /// Focal length along y, in pixels.
     pub fy: f32,
+    /// Principal point, x.
     pub cx: f32,
+    /// Principal point, y.
     pub cy: f32,
 }
 
+/// The detector for one radar configuration: its spectrum plan and buffers, reused for
+/// every frame.
 pub struct CfarDepth {
     processor: Processor,
     spectrum: Vec<Complex32>,
@@ -120,6 +149,7 @@ fn cfar_pass(
 }
 
 impl CfarDepth {
+    /// A detector for frames of `radar`, with `params`.
     pub fn new(
         radar: FmcwConfig,
         params: CfarParams,
