@@ -7,10 +7,12 @@ use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
+/// How one topic of two recordings compares.
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct TopicComparison {
-    /// Frames of the topic in the first and the second recording.
+    /// Frames of the topic in the first recording.
     pub frames_a: u64,
+    /// Frames of the topic in the second recording.
     pub frames_b: u64,
     /// Frame ids present in both.
     pub matched: u64,
@@ -22,8 +24,9 @@ pub struct TopicComparison {
     pub elements_differing: u64,
     /// Of those, elements that are NaN (no value, e.g. no depth) in one recording only.
     pub nan_mismatch: u64,
-    /// Largest and mean absolute difference over elements that are numbers in both.
+    /// Largest absolute difference over elements that are numbers in both.
     pub max_abs_diff: f64,
+    /// Mean absolute difference over the same elements.
     pub mean_abs_diff: f64,
     #[serde(skip)]
     sum_abs_diff: f64,

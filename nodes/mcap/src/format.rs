@@ -8,6 +8,7 @@ pub use gradeflow_core::wire::{HEADER_BYTES, decode, encode};
 pub const TENSOR_SCHEMA: &str = "gradeflow.Tensor";
 /// There is no registered encoding for a documented binary layout; MCAP allows custom ones.
 pub const TENSOR_SCHEMA_ENCODING: &str = "gradeflow.tensor.v1";
+/// Message encoding of tensor channels: the header and payload bytes.
 pub const TENSOR_MESSAGE_ENCODING: &str = "gradeflow.tensor.v1";
 /// The layout description (channel metadata: `port`, `dtype`, `shape` as declared).
 pub const TENSOR_SCHEMA_DOC: &str = gradeflow_core::wire::FORMAT_DOC;

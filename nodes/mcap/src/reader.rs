@@ -13,19 +13,28 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 
+/// A recording that cannot be read, or is corrupt.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {message}", path.display())]
 pub struct ReadError {
+    /// The recording.
     pub path: PathBuf,
+    /// What went wrong.
     pub message: String,
 }
 
+/// A channel of a recording, as its channel record declares it.
 #[derive(Debug, Clone)]
 pub struct ChannelInfo {
+    /// Its id in the file.
     pub id: u16,
+    /// Its topic: the port (`node/output`) for tensors, `/node/output/kind` for views.
     pub topic: String,
+    /// How its messages are encoded.
     pub message_encoding: String,
+    /// Its schema's name.
     pub schema_name: String,
+    /// The channel's metadata (`port`, `dtype`, `shape` for tensors).
     pub metadata: BTreeMap<String, String>,
 }
 
@@ -36,9 +45,13 @@ impl ChannelInfo {
     }
 }
 
+/// One message of a recording.
 pub struct Message {
+    /// The channel it was written on.
     pub channel: Rc<ChannelInfo>,
+    /// Its MCAP header: channel, sequence, log and publish time.
     pub header: MessageHeader,
+    /// Its bytes.
     pub data: Vec<u8>,
 }
 
@@ -55,12 +68,22 @@ impl Message {
     }
 }
 
+/// A record of a recording that a reader hands out.
 pub enum Item {
+    /// A message.
     Message(Message),
-    Attachment { name: String, data: Vec<u8> },
+    /// An attachment (the recorded graph).
+    Attachment {
+        /// Its name.
+        name: String,
+        /// Its bytes.
+        data: Vec<u8>,
+    },
+    /// A metadata record (the recorder's summary).
     Metadata(mcap::records::Metadata),
 }
 
+/// A recording read as a stream, one record at a time.
 pub struct RecordingReader {
     path: PathBuf,
     file: Box<dyn Read>,
@@ -73,6 +96,7 @@ pub struct RecordingReader {
 }
 
 impl RecordingReader {
+    /// Open the recording at `path`.
     pub fn open(path: &Path) -> Result<RecordingReader, ReadError> {
         let file = File::open(path).map_err(|e| ReadError {
             path: path.to_path_buf(),
@@ -95,6 +119,7 @@ impl RecordingReader {
         }
     }
 
+    /// The recording's path (or name).
     pub fn path(&self) -> &Path {
         &self.path
     }

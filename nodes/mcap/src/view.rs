@@ -27,12 +27,16 @@ use std::collections::{BTreeMap, HashMap};
 /// Largest tensor shown as JSON.
 pub const JSON_MAX_ELEMENTS: u64 = 4096;
 
+/// The codec of a compressed image view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ImageFormat {
+    /// Lossless.
     Png,
+    /// Lossy and smaller.
     Jpeg,
 }
 
+/// Where a point cloud view takes the camera intrinsics from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Intrinsics {
     /// fx, fy, cx, cy in pixels.
@@ -41,19 +45,30 @@ pub enum Intrinsics {
     Port(String),
 }
 
+/// How a tensor is shown in Foxglove.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ViewKind {
+    /// `foxglove.RawImage` of an image or depth map.
     RawImage,
+    /// `foxglove.CompressedImage` of a u8 image.
     CompressedImage(ImageFormat),
+    /// `foxglove.PointCloud` of a depth map through the camera's intrinsics.
     PointCloud(Intrinsics),
-    Json { fields: Vec<String> },
+    /// The values as JSON, for small tensors.
+    Json {
+        /// Names for the values, in order (none: values only).
+        fields: Vec<String>,
+    },
 }
 
+/// One view of a port, on a topic of its own.
 #[derive(Debug, Clone)]
 pub struct View {
     /// The graph port (`node/output`) shown.
     pub port: String,
+    /// The view's topic, `/node/output/image` (or `points`, `json`).
     pub topic: String,
+    /// How the port is shown.
     pub kind: ViewKind,
     /// Foxglove frame of reference: the producing node.
     frame: String,
@@ -63,17 +78,23 @@ pub struct View {
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum ViewsEntry {
+    /// One view of the port.
     One(ViewItem),
+    /// Several views of the port.
     Many(Vec<ViewItem>),
 }
 
+/// One view in the `views` param: a kind's name, or a table with its options.
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum ViewItem {
+    /// `"raw_image"`, `"compressed_image"`, `"point_cloud"`, `"json"` or `"none"`.
     Kind(String),
+    /// `{ kind = …, format = …, intrinsics = …, fields = […] }`.
     Table(ViewTable),
 }
 
+/// A view with options: `kind`, and the `format`, `intrinsics` or `fields` it takes.
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ViewTable {
@@ -86,10 +107,13 @@ pub struct ViewTable {
     fields: Vec<String>,
 }
 
+/// A point cloud's `intrinsics` in the `views` param.
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(untagged)]
 pub enum IntrinsicsParam {
+    /// `[fx, fy, cx, cy]` in pixels.
     Fixed([f32; 4]),
+    /// A port (`node/output`) whose latest f32 [4] tensor holds them.
     Port(String),
 }
 
@@ -221,6 +245,7 @@ pub fn plan(
 }
 
 impl View {
+    /// The schema of the view's channel.
     pub fn schema(&self) -> foxglove::Schema {
         match &self.kind {
             ViewKind::RawImage => RawImage::get_schema(),
@@ -235,6 +260,7 @@ impl View {
         .expect("well-known schemas have one")
     }
 
+    /// The encoding of the view's messages: `json`, else `protobuf`.
     pub fn message_encoding(&self) -> &'static str {
         match self.kind {
             ViewKind::Json { .. } => "json",

@@ -14,10 +14,13 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+/// A write to a recording that failed.
 #[derive(Debug, thiserror::Error)]
 #[error("recording {}: {message}", path.display())]
 pub struct WriteError {
+    /// The recording.
     pub path: PathBuf,
+    /// What failed, and why.
     pub message: String,
 }
 
@@ -29,11 +32,14 @@ pub struct RecordingWriter {
     tensor_schema: u16,
     buf: Vec<u8>,
     failed: Option<String>,
+    /// Message bytes written so far.
     pub bytes: u64,
+    /// Messages written so far.
     pub messages: u64,
 }
 
 impl RecordingWriter {
+    /// Create the recording at `path` (replacing any file there), with the tensor schema.
     pub fn create(path: &Path) -> Result<RecordingWriter, WriteError> {
         let err = |message: String| WriteError {
             path: path.to_path_buf(),
@@ -65,6 +71,7 @@ impl RecordingWriter {
         })
     }
 
+    /// The recording's path.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -145,6 +152,7 @@ impl RecordingWriter {
         })
     }
 
+    /// Write a tensor message, header and payload, on a tensor channel.
     pub fn write_tensor(
         &mut self,
         channel: u16,
@@ -166,6 +174,7 @@ impl RecordingWriter {
         result
     }
 
+    /// Write `data` as a message on `channel`.
     pub fn write(
         &mut self,
         channel: u16,
