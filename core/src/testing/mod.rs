@@ -83,7 +83,7 @@ use crate::graph::{AlignPolicy, Dim, Graph, OutputSpec, Overflow};
 use crate::node::{AlignedBytes, Capture, FedFrame, FrameMeta, NodeContext};
 use crate::stats::NodeStats;
 use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::PathBuf;
 use toml::{Table, Value};
 
@@ -134,6 +134,7 @@ pub struct NodeTest {
     outputs: BTreeMap<String, OutputSpec>,
     /// Outputs of nodes of another host (`node/output`), as a host's view declares them.
     remote: BTreeMap<String, OutputSpec>,
+    omitted: BTreeSet<String>,
     feed: BTreeMap<String, Vec<Fed>>,
     align: Option<(u64, AlignPolicy)>,
     frame_limit: Option<u64>,
@@ -152,6 +153,7 @@ impl NodeTest {
             inputs: BTreeMap::new(),
             outputs: BTreeMap::new(),
             remote: BTreeMap::new(),
+            omitted: BTreeSet::new(),
             feed: BTreeMap::new(),
             align: None,
             frame_limit: None,
@@ -227,6 +229,15 @@ impl NodeTest {
             max_bytes: None,
         };
         self.remote.insert(port.into(), spec);
+        self
+    }
+
+    /// Leave output `name` out of the node's graph entry, as a graph that does not declare
+    /// one of the contract's optional outputs; otherwise every output whose dtype and shape
+    /// the contract fixes (or takes from an input) is declared.
+    pub fn without_output(mut self, name: &str) -> Self {
+        self.outputs.remove(name);
+        self.omitted.insert(name.into());
         self
     }
 
@@ -371,7 +382,7 @@ impl NodeTest {
     ) -> Result<BTreeMap<String, OutputSpec>> {
         let mut outputs = self.outputs.clone();
         for port in &self.contract.outputs {
-            if outputs.contains_key(&port.name) {
+            if outputs.contains_key(&port.name) || self.omitted.contains(&port.name) {
                 continue;
             }
             let same = port.same_as.as_ref().and_then(|i| inputs.get(i));
