@@ -80,12 +80,15 @@ use crate::contract::Contract;
 use crate::error::{Error, Result};
 use crate::graph::spec::DTypeSet;
 use crate::graph::{AlignPolicy, Dim, Graph, OutputSpec, Overflow};
-use crate::node::{AlignedBytes, Capture, FedFrame, FrameMeta, NodeContext};
-use crate::stats::NodeStats;
+use crate::node::{AlignedBytes, FedFrame, FrameMeta, NodeContext};
 use crate::tensor::{DType, Element, TensorHeader, flags, now_ns};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::PathBuf;
 use toml::{Table, Value};
+
+mod run;
+use run::Published;
+pub use run::{Frame, Run};
 
 /// A concrete shape as a port declaration's dims.
 pub fn fixed(dims: &[u64]) -> Vec<Dim> {
@@ -571,103 +574,6 @@ fn frames(name: &str, producer: &OutputSpec, fed: Vec<Fed>) -> Result<VecDeque<F
 
 fn misuse(message: String) -> Error {
     Error::configuration(format!("testing: {message}"))
-}
-
-/// What a node did in a [`NodeTest::run`].
-pub struct Run {
-    outputs: BTreeMap<String, Published>,
-    stats: NodeStats,
-}
-
-struct Published {
-    frames: Vec<Frame>,
-    ended: bool,
-}
-
-impl From<Option<&Capture>> for Published {
-    fn from(c: Option<&Capture>) -> Published {
-        match c {
-            Some(c) => Published {
-                frames: c.frames.take().into_iter().map(Frame).collect(),
-                ended: c.ended.get(),
-            },
-            None => Published {
-                frames: vec![],
-                ended: false,
-            },
-        }
-    }
-}
-
-impl Run {
-    /// Every frame published on output `name`, in order.
-    pub fn frames(&self, name: &str) -> Result<&[Frame]> {
-        Ok(&self.published(name)?.frames)
-    }
-
-    /// Whether output `name` sent end-of-stream.
-    pub fn ended(&self, name: &str) -> Result<bool> {
-        Ok(self.published(name)?.ended)
-    }
-
-    /// The node's last statistics record.
-    pub fn stats(&self) -> &NodeStats {
-        &self.stats
-    }
-
-    fn published(&self, name: &str) -> Result<&Published> {
-        self.outputs.get(name).ok_or_else(|| {
-            let known: Vec<&str> = self.outputs.keys().map(String::as_str).collect();
-            misuse(format!(
-                "no output {name:?} in the test's graph (outputs: {})",
-                known.join(", ")
-            ))
-        })
-    }
-}
-
-/// One published tensor.
-pub struct Frame(FedFrame);
-
-impl Frame {
-    /// The header as the output stamped it (seq, epoch, publication time).
-    pub fn header(&self) -> &TensorHeader {
-        &self.0.header
-    }
-
-    /// Frame id, acquisition time and flags, as a consumer's input set would carry them.
-    pub fn meta(&self) -> FrameMeta {
-        let h = self.header();
-        FrameMeta {
-            frame_id: h.frame_id,
-            acq_time_ns: h.acq_time_ns,
-            flags: h.flags,
-        }
-    }
-
-    /// Its extents, outermost first.
-    pub fn shape(&self) -> &[u64] {
-        self.header().shape()
-    }
-
-    /// The payload the node wrote.
-    pub fn bytes(&self) -> &[u8] {
-        self.0.payload.as_slice()
-    }
-
-    /// The payload as elements of `T`.
-    pub fn as_slice<T: Element>(&self) -> Result<&[T]> {
-        let dtype = self.header().dtype();
-        if dtype != Some(T::DTYPE) {
-            return Err(misuse(format!(
-                "frame {} is {dtype:?}, not {}",
-                self.header().frame_id,
-                T::DTYPE
-            )));
-        }
-        bytemuck::try_cast_slice(self.bytes())
-            .map_err(|e| misuse(format!("cannot view the payload: {e}")))
-    }
 }
 
 #[cfg(test)]
