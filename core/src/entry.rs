@@ -122,7 +122,7 @@ impl<'g> NodeEntry<'g> {
                 continue;
             };
             let ask = || -> Result<Option<Validation>, String> {
-                let exe = exec::resolve_exec(self.graph, &producer.exec)?;
+                let exe = exec::resolve_program(self.graph, producer)?;
                 // Only a node that validates understands `--validate`; any other would
                 // take the flag for a node argument and start.
                 if !exec::query_contract(&exe)?.validates {

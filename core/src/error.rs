@@ -24,6 +24,8 @@ pub enum ErrorKind {
     Io,
     /// A learned model failed to load or to run.
     Model,
+    /// The node's own code failed: an exception raised in a Python node's body.
+    Node,
 }
 
 impl ErrorKind {
@@ -31,7 +33,9 @@ impl ErrorKind {
     pub fn exit_class(self) -> ExitClass {
         match self {
             ErrorKind::Configuration | ErrorKind::Contract => ExitClass::Configuration,
-            ErrorKind::Transport | ErrorKind::Io | ErrorKind::Model => ExitClass::Failure,
+            ErrorKind::Transport | ErrorKind::Io | ErrorKind::Model | ErrorKind::Node => {
+                ExitClass::Failure
+            }
         }
     }
 }

@@ -42,6 +42,24 @@ pub fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
+/// The Python interpreter with the gradeflow package installed (`core/python/install.sh`,
+/// which the README's test command runs): `$GRADEFLOW_PYTHON`, else `.venv/bin/python`.
+pub fn python() -> PathBuf {
+    let path = std::env::var_os("GRADEFLOW_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join(".venv/bin/python"));
+    let ok = Command::new(&path)
+        .args(["-c", "import gradeflow"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "{} cannot import gradeflow: install the Python package first (core/python/install.sh)",
+        path.display()
+    );
+    path
+}
+
 /// A free TCP port on loopback, for a server a test starts.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -82,12 +100,13 @@ impl Scratch {
         self.dir.path().join(file)
     }
 
-    /// Write `text` as `graph.toml` in the directory, with `{name}` and `{dir}` replaced, and
-    /// return its path.
+    /// Write `text` as `graph.toml` in the directory, with `{name}`, `{dir}` and `{repo}`
+    /// (the repository root) replaced, and return its path.
     pub fn graph(&self, text: &str) -> PathBuf {
         let text = text
             .replace("{name}", &self.name)
-            .replace("{dir}", &self.dir.path().display().to_string());
+            .replace("{dir}", &self.dir.path().display().to_string())
+            .replace("{repo}", &repo_root().display().to_string());
         let path = self.path("graph.toml");
         std::fs::write(&path, text).expect("write graph");
         path

@@ -1,11 +1,103 @@
 //! Node executables: where they are, and what they answer when asked about a graph
 //! without running it (`--contract`, `--validate`).
 
-use super::Graph;
+use super::{Graph, NodeSpec};
 use crate::contract::{Contract, Validation};
+use std::ffi::OsString;
+use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
+
+/// What starts a node: an executable, or a script and the interpreter that runs it.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Program {
+    /// The executable: the node's binary, or the script's interpreter.
+    pub exe: PathBuf,
+    /// The script the interpreter runs, the first argument; `None` for a binary.
+    pub script: Option<PathBuf>,
+}
+
+impl Program {
+    /// A command that starts the program, before any node arguments.
+    pub fn command(&self) -> Command {
+        let mut cmd = Command::new(&self.exe);
+        if let Some(script) = &self.script {
+            // Python buffers a pipe's output; a node's log lines must arrive as they happen.
+            cmd.arg(script).env("PYTHONUNBUFFERED", "1");
+        }
+        cmd
+    }
+}
+
+impl fmt::Display for Program {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.script {
+            Some(script) => write!(f, "{} {}", self.exe.display(), script.display()),
+            None => write!(f, "{}", self.exe.display()),
+        }
+    }
+}
+
+/// The environment variable naming the interpreter of Python nodes whose entry has no
+/// `python` key.
+pub const PYTHON_ENV: &str = "GRADEFLOW_PYTHON";
+
+/// How `node` is started. A Python script (`exec` ending in `.py`) lives relative to the
+/// graph file and runs under the node's `python`, else `$GRADEFLOW_PYTHON`, else
+/// `$VIRTUAL_ENV/bin/python`, else `python3` on `PATH`. Anything else is an executable
+/// (see [`resolve_exec`]).
+pub fn resolve_program(graph: &Graph, node: &NodeSpec) -> Result<Program, String> {
+    if !node.exec.ends_with(".py") {
+        return resolve_exec(graph, &node.exec).map(|exe| Program { exe, script: None });
+    }
+    let script = graph.dir().join(&*node.exec);
+    if !script.is_file() {
+        return Err(format!("Python script {} not found", script.display()));
+    }
+    let exe = match node.python.as_deref() {
+        Some(python) => {
+            resolve_exec(graph, python).map_err(|e| format!("the node's python: {e}"))?
+        }
+        None => default_python()
+            .map_err(|e| format!("{e}; set the node's `python` key or ${PYTHON_ENV}"))?,
+    };
+    Ok(Program {
+        exe,
+        script: Some(script),
+    })
+}
+
+/// The interpreter of a Python node without a `python` key: `$GRADEFLOW_PYTHON`, else
+/// `$VIRTUAL_ENV/bin/python`, else `python3` on `PATH`.
+pub fn default_python() -> Result<PathBuf, String> {
+    let named = |var: &str| std::env::var_os(var).filter(|v| !v.is_empty());
+    if let Some(p) = named(PYTHON_ENV) {
+        let p = PathBuf::from(p);
+        return if is_executable(&p) {
+            Ok(p)
+        } else {
+            Err(format!(
+                "${PYTHON_ENV} = {} is not an executable",
+                p.display()
+            ))
+        };
+    }
+    if let Some(venv) = named("VIRTUAL_ENV") {
+        let p = PathBuf::from(venv).join("bin/python");
+        if is_executable(&p) {
+            return Ok(p);
+        }
+    }
+    on_path(OsString::from("python3").as_ref()).ok_or_else(|| "no python3 on PATH".to_string())
+}
+
+fn on_path(name: &std::ffi::OsStr) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join(name))
+        .find(|p| is_executable(p))
+}
 
 /// Where a node's executable lives: a path relative to the graph file when `exec` contains
 /// `/`, else a workspace binary next to the running binary, else a program on `PATH`.
@@ -64,46 +156,42 @@ fn is_executable(p: &Path) -> bool {
 }
 
 /// Ask an SDK node binary for its contract (`exe --contract`).
-pub fn query_contract(exe: &Path) -> Result<Contract, String> {
-    let out =
-        run_with_timeout(Command::new(exe).arg("--contract"), CONTRACT_TIMEOUT).map_err(|e| {
-            format!(
-                "{} --contract {e} (set `contract = false` for non-SDK executables)",
-                exe.display()
-            )
-        })?;
+pub fn query_contract(program: &Program) -> Result<Contract, String> {
+    let hint = match program.script {
+        Some(_) => {
+            "a Python node needs the gradeflow package in its interpreter: \
+                    core/python/install.sh"
+        }
+        None => "set `contract = false` for non-SDK executables",
+    };
+    let out = run_with_timeout(program.command().arg("--contract"), CONTRACT_TIMEOUT)
+        .map_err(|e| format!("{program} --contract {e} ({hint})"))?;
     if !out.status.success() {
         return Err(format!(
-            "{} --contract failed ({}): {} (set `contract = false` for non-SDK executables)",
-            exe.display(),
+            "{program} --contract failed ({}): {} ({hint})",
             out.status,
             String::from_utf8_lossy(&out.stderr).trim()
         ));
     }
-    serde_json::from_slice(&out.stdout).map_err(|e| {
-        format!(
-            "{} --contract printed an invalid contract: {e}",
-            exe.display()
-        )
-    })
+    serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("{program} --contract printed an invalid contract: {e}"))
 }
 
 /// Ask a validating node whether it accepts its entry `node` of the graph file `graph`
 /// (`exe --validate --graph G --node ID`). `Err` means it could not be asked.
-pub fn validate(exe: &Path, graph: &Path, node: &str) -> Result<Validation, String> {
-    let mut cmd = Command::new(exe);
+pub fn validate(program: &Program, graph: &Path, node: &str) -> Result<Validation, String> {
+    let mut cmd = program.command();
     cmd.arg("--validate")
         .arg("--graph")
         .arg(graph)
         .arg("--node")
         .arg(node);
     let out = run_with_timeout(&mut cmd, VALIDATE_TIMEOUT)
-        .map_err(|e| format!("{} --validate {e}", exe.display()))?;
+        .map_err(|e| format!("{program} --validate {e}"))?;
     // A refusal exits non-zero and still prints its verdict.
     serde_json::from_slice(&out.stdout).map_err(|_| {
         format!(
-            "{} --validate failed ({}): {}",
-            exe.display(),
+            "{program} --validate failed ({}): {}",
             out.status,
             String::from_utf8_lossy(&out.stderr).trim()
         )

@@ -138,9 +138,14 @@ pub struct NodeSpec {
     /// `id`: unique in the graph, 1–64 characters from `[A-Za-z0-9_-]` (required); names the
     /// node's services, log lines and summary entry.
     pub id: Located<String>,
-    /// `exec`: a workspace binary name, or a path (containing `/`) relative to the graph file
-    /// (required).
+    /// `exec`: a workspace binary name, or a path (containing `/`) relative to the graph file,
+    /// or a Python script (`*.py`, relative to the graph file) run by `python` (required).
     pub exec: Located<String>,
+    /// `python`: the interpreter of a Python `exec`, a path (containing `/`) relative to the
+    /// graph file or a program on `PATH` (default: `$GRADEFLOW_PYTHON`, else
+    /// `$VIRTUAL_ENV/bin/python`, else `python3`).
+    #[serde(default)]
+    pub python: Option<Located<String>>,
     /// `args`: extra command-line arguments for the process (default none).
     #[serde(default)]
     pub args: Vec<String>,
@@ -195,6 +200,7 @@ impl NodeSpec {
         NodeSpec {
             id: Located::new(id.to_string()),
             exec: Located::new(exec.to_string()),
+            python: None,
             args: vec![],
             env: BTreeMap::new(),
             params: BTreeMap::new(),

@@ -3,15 +3,15 @@
 //! and tensors packed on an edge are compared between the producer and the consumer.
 
 use super::diag::Reporter;
-use super::{Graph, NodeSpec, exec, split_port};
+use super::exec::{self, Program};
+use super::{Graph, NodeSpec, split_port};
 use crate::contract::{Part, Refusal, Validation, compare_parts};
 use std::collections::HashMap;
 use std::ops::Range;
-use std::path::PathBuf;
 
-/// Ask every `(node, executable)` for its verdict, a few at a time, and report refusals
+/// Ask every `(node, program)` for its verdict, a few at a time, and report refusals
 /// at the key they name; then compare packed tensors across each edge.
-pub fn check_validations(graph: &Graph, nodes: &[(&NodeSpec, PathBuf)], rep: &mut Reporter) {
+pub fn check_validations(graph: &Graph, nodes: &[(&NodeSpec, Program)], rep: &mut Reporter) {
     let parallel = std::thread::available_parallelism().map_or(2, |n| n.get());
     let mut answers: Vec<(&NodeSpec, Validation)> = vec![];
     for chunk in nodes.chunks(parallel) {

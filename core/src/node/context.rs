@@ -10,7 +10,7 @@ use super::stop::{latch_stop, stop_requested};
 use crate::contract::Contract;
 use crate::counters::Counters;
 use crate::entry::NodeEntry;
-use crate::error::{Context, Error, ErrorKind, Result};
+use crate::error::{Context, Error, ErrorKind, ExitClass, Result};
 use crate::graph::{Graph, NodeSpec, OutputSpec, check, split_port};
 use crate::stats::NodeStats;
 use crate::transport::{self, Ipc};
@@ -48,13 +48,24 @@ pub struct NodeContext {
 /// Run a node: answers `--contract`, parses `--graph/--node`, sets up logging, runs `body`,
 /// sends end-of-stream on success and maps errors to a non-zero exit code.
 pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Result<()>) -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let args = std::env::args().skip(1).collect();
+    ExitCode::from(run_node_with_args(contract, args, body))
+}
+
+/// [`run_node`] on the node's arguments `args`, returning its exit status: for a host that
+/// embeds the SDK, such as the Python package, whose node arguments are not the process's.
+pub fn run_node_with_args(
+    contract: Contract,
+    args: Vec<String>,
+    body: impl FnOnce(&mut NodeContext) -> Result<()>,
+) -> u8 {
+    const SUCCESS: u8 = 0;
     if args.iter().any(|a| a == "--contract") {
         match serde_json::to_string_pretty(&contract) {
             Ok(json) => return answer(&json),
             Err(e) => {
                 eprintln!("cannot serialise contract: {e}");
-                return ExitCode::FAILURE;
+                return ExitClass::FAILURE_CODE;
             }
         }
     }
@@ -69,20 +80,19 @@ pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Resul
         Ok(ctx) => ctx,
         Err(e) => {
             tracing::error!("{}", e.report());
-            return ExitCode::from(e.exit_class().code());
+            return e.exit_class().code();
         }
     };
-    let result = body(&mut ctx);
-    match result {
+    match body(&mut ctx) {
         Ok(()) => {
             ctx.finish();
-            ExitCode::SUCCESS
+            SUCCESS
         }
         Err(e) => {
             tracing::error!("{}", e.report());
             ctx.accounting.publish();
             std::thread::sleep(STATS_LINGER);
-            ExitCode::from(e.exit_class().code())
+            e.exit_class().code()
         }
     }
 }
@@ -102,11 +112,12 @@ pub(crate) fn print_answer(text: &str) -> bool {
     }
 }
 
-fn answer(text: &str) -> ExitCode {
+/// The exit status of answering a query flag with `text`.
+fn answer(text: &str) -> u8 {
     if print_answer(text) {
-        ExitCode::SUCCESS
+        0
     } else {
-        ExitCode::FAILURE
+        ExitClass::FAILURE_CODE
     }
 }
 
@@ -229,6 +240,11 @@ impl NodeContext {
     /// The graph this node runs in (this host's view of it).
     pub fn graph(&self) -> &Graph {
         &self.graph
+    }
+
+    /// The contract the node runs under.
+    pub fn contract(&self) -> &Contract {
+        &self.contract
     }
 
     /// This node's entry in the graph.

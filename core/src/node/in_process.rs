@@ -71,21 +71,16 @@ pub(crate) struct Capture {
 }
 
 impl Capture {
-    /// Let `fill` write a payload of `bytes`, then keep it under `header()`, stamped after
-    /// the fill as a shared-memory send stamps it. The buffer starts as all ones bits (NaN
-    /// as floats), not zeros: like a loaned sample's stale bytes, what `fill` leaves
+    /// A buffer for a payload of `bytes`, as a loaned sample is. It starts as all ones bits
+    /// (NaN as floats), not zeros: like a loaned sample's stale bytes, what the node leaves
     /// unwritten must show.
-    pub(crate) fn record(
-        &self,
-        bytes: usize,
-        fill: impl FnOnce(&mut [u8]),
-        header: impl FnOnce() -> TensorHeader,
-    ) {
-        let mut payload = AlignedBytes::filled(bytes, STALE);
-        fill(payload.as_mut_slice());
-        self.frames.borrow_mut().push(FedFrame {
-            header: header(),
-            payload,
-        });
+    pub(crate) fn loan(bytes: usize) -> AlignedBytes {
+        AlignedBytes::filled(bytes, STALE)
+    }
+
+    /// Keep a written payload under its header, stamped after the fill as a shared-memory
+    /// send stamps it.
+    pub(crate) fn keep(&self, header: TensorHeader, payload: AlignedBytes) {
+        self.frames.borrow_mut().push(FedFrame { header, payload });
     }
 }

@@ -32,7 +32,7 @@
 //! - `context.rs`: [`NodeContext`], [`run_node`] and how a node exits.
 //! - `inputs.rs`: [`Inputs`], receiving and aligning frames; `input_set.rs`: the
 //!   [`InputSet`] of [`Received`] tensors it delivers.
-//! - `outputs.rs`: [`Output`], publishing frames.
+//! - `outputs.rs`: [`Output`], publishing frames, and the [`Loan`] of a sample written in place.
 //! - `consumer.rs` and `producer.rs`: the two halves of the shared-memory handshake (hello,
 //!   connected, end-of-stream acknowledgement) and the iceoryx2 ports behind them.
 //! - `in_process.rs`: the queues that stand in for shared memory in [`crate::testing`].
@@ -56,11 +56,11 @@ mod producer;
 mod stop;
 
 pub(crate) use context::print_answer;
-pub use context::{NodeContext, run_node};
+pub use context::{NodeContext, run_node, run_node_with_args};
 pub use input_set::{InputSet, Received};
 pub use inputs::{InputEvent, Inputs};
 pub use meta::FrameMeta;
-pub use outputs::Output;
+pub use outputs::{Loan, Output};
 pub use pacing::{Pacer, ReplayClock};
 pub use stop::stop_requested;
 

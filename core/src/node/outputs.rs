@@ -3,9 +3,9 @@
 
 use super::accounting::Accounting;
 use super::context::{NodeContext, Transport};
-use super::in_process::Capture;
+use super::in_process::{AlignedBytes, Capture};
 use super::meta::FrameMeta;
-use super::producer::SharedOutput;
+use super::producer::{SharedOutput, SharedSample};
 use crate::counters::OutputCount;
 use crate::error::{Error, Result};
 use crate::graph::OutputSpec;
@@ -134,6 +134,16 @@ impl Output {
         shape: &[u64],
         fill: impl FnOnce(&mut [u8]),
     ) -> Result<()> {
+        let mut loan = self.loan(meta, shape)?;
+        fill(loan.payload_mut());
+        loan.send()
+    }
+
+    /// Loan a sample for a tensor of `shape` of frame `meta`, to be written in place and
+    /// sent with [`Loan::send`]: [`publish`](Self::publish) for a caller that cannot hand
+    /// over a closure (a Python node filling a numpy view). It holds stale bytes from
+    /// earlier frames; dropped unsent, it is returned and nothing is published.
+    pub fn loan(&self, meta: FrameMeta, shape: &[u64]) -> Result<Loan> {
         let o = &*self.inner;
         let bytes = check_shape(&o.name, &o.spec, shape)?;
         if o.finished.get() {
@@ -147,24 +157,20 @@ impl Output {
         header.frame_id = meta.frame_id;
         header.acq_time_ns = meta.acq_time_ns;
         header.flags = meta.flags;
-        match &o.link {
+        let buffer = match &o.link {
             Link::Shared(port) => {
                 port.wait_for_consumers(&o.name, &o.accounting)?;
-                port.send(&o.name, bytes, fill, || o.stamp(header))?;
+                Buffer::Shared(port.loan(&o.name, bytes)?)
             }
-            Link::Captured(capture) => capture.record(bytes, fill, || o.stamp(header)),
-        }
-        o.accounting.out_counts.borrow_mut()[o.index] += 1;
-        if let Some(c) = o.counter {
-            let counters = &o.accounting.counters;
-            counters.add_output(c, OutputCount::Published, 1);
-            counters.set_output(c, OutputCount::NextFrameId, meta.frame_id + 1);
-            counters.set_output(c, OutputCount::LastAcqNs, meta.acq_time_ns);
-        }
-        let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
-        o.accounting.record_frame(latency);
-        o.accounting.maybe_publish();
-        Ok(())
+            Link::Captured(_) => Buffer::Captured(Capture::loan(bytes)),
+        };
+        Ok(Loan {
+            output: self.clone(),
+            meta,
+            header,
+            bytes,
+            buffer,
+        })
     }
 
     /// [`publish`](Self::publish) with the payload viewed as elements of `T`.
@@ -225,6 +231,20 @@ impl Output {
 }
 
 impl OutputInner {
+    /// Count a frame sent on this output.
+    fn sent(&self, meta: FrameMeta) {
+        self.accounting.out_counts.borrow_mut()[self.index] += 1;
+        if let Some(c) = self.counter {
+            let counters = &self.accounting.counters;
+            counters.add_output(c, OutputCount::Published, 1);
+            counters.set_output(c, OutputCount::NextFrameId, meta.frame_id + 1);
+            counters.set_output(c, OutputCount::LastAcqNs, meta.acq_time_ns);
+        }
+        let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
+        self.accounting.record_frame(latency);
+        self.accounting.maybe_publish();
+    }
+
     /// `header` as sent: numbered in this output's sequence, with the producer's epoch and
     /// the publication time.
     fn stamp(&self, mut header: TensorHeader) -> TensorHeader {
@@ -232,6 +252,61 @@ impl OutputInner {
         header.epoch = self.epoch;
         header.pub_time_ns = now_ns();
         header
+    }
+}
+
+/// Where a loan's payload is written.
+enum Buffer {
+    Shared(SharedSample),
+    Captured(AlignedBytes),
+}
+
+/// A tensor's payload loaned from an [`Output`], written in place, then sent
+/// ([`Output::loan`]).
+pub struct Loan {
+    output: Output,
+    meta: FrameMeta,
+    header: TensorHeader,
+    /// The tensor's size; the sample may be longer.
+    bytes: usize,
+    buffer: Buffer,
+}
+
+impl Loan {
+    /// The header the tensor will be sent under (its sequence number and publication time
+    /// are stamped at [`send`](Self::send)).
+    pub fn header(&self) -> &TensorHeader {
+        &self.header
+    }
+
+    /// The payload, to be written in full: it holds stale bytes from earlier frames. Its
+    /// address stays the same until the loan is sent or dropped.
+    pub fn payload_mut(&mut self) -> &mut [u8] {
+        match &mut self.buffer {
+            Buffer::Shared(sample) => &mut sample.payload_mut()[..self.bytes],
+            Buffer::Captured(payload) => payload.as_mut_slice(),
+        }
+    }
+
+    /// [`payload_mut`](Self::payload_mut) as elements of `T`, which must be the output's dtype.
+    pub fn as_mut_slice<T: Element>(&mut self) -> Result<&mut [T]> {
+        self.output.check_dtype(T::DTYPE)?;
+        Ok(bytemuck::cast_slice_mut(self.payload_mut()))
+    }
+
+    /// Send the tensor to the output's consumers.
+    pub fn send(self) -> Result<()> {
+        let o = &*self.output.inner;
+        let header = o.stamp(self.header);
+        match (&o.link, self.buffer) {
+            (Link::Shared(port), Buffer::Shared(sample)) => {
+                port.send(&o.name, sample, || header)?
+            }
+            (Link::Captured(capture), Buffer::Captured(payload)) => capture.keep(header, payload),
+            _ => unreachable!("a loan's buffer comes from its output's link"),
+        }
+        o.sent(self.meta);
+        Ok(())
     }
 }
 

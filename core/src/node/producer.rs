@@ -20,6 +20,9 @@ const EOS_ACK_TIMEOUT: Duration = Duration::from_secs(3);
 /// How long a producer waits for its consumers before the first frame.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// A loaned sample of an output, written in place before it is sent.
+pub(super) type SharedSample = iceoryx2::sample_mut::SampleMut<Ipc, [u8], TensorHeader>;
+
 /// One output in shared memory.
 pub(super) struct SharedOutput {
     port: ProducerPort,
@@ -59,26 +62,29 @@ impl SharedOutput {
         })
     }
 
-    /// Loan a sample of `bytes`, let `fill` write it in place, and send it under the
-    /// header `stamp` gives once the payload is written.
-    pub(super) fn send(
-        &self,
-        name: &str,
-        bytes: usize,
-        fill: impl FnOnce(&mut [u8]),
-        stamp: impl FnOnce() -> TensorHeader,
-    ) -> Result<()> {
+    /// Loan a sample of at least `bytes` (never empty), to be written in place and sent.
+    /// It holds stale bytes of earlier frames.
+    pub(super) fn loan(&self, name: &str, bytes: usize) -> Result<SharedSample> {
         self.port.refresh_subscribers();
-        let publisher = &self.port.publisher;
-        let sample = publisher
+        let sample = self
+            .port
+            .publisher
             .loan_slice_uninit(bytes.max(1))
             .with_context(ErrorKind::Transport, || {
                 format!("output {name:?}: cannot loan {bytes} bytes")
             })?;
-        // SAFETY: u8 has no invalid bit patterns and the segment is mapped memory; the
-        // contract of `fill` is to overwrite the payload before it is sent.
-        let mut sample = unsafe { sample.assume_init() };
-        fill(&mut sample.payload_mut()[..bytes]);
+        // SAFETY: u8 has no invalid bit patterns and the segment is mapped memory; whoever
+        // fills the sample overwrites the payload before it is sent.
+        Ok(unsafe { sample.assume_init() })
+    }
+
+    /// Send a loaned `sample` under the header `stamp` gives, and wake its consumers.
+    pub(super) fn send(
+        &self,
+        name: &str,
+        mut sample: SharedSample,
+        stamp: impl FnOnce() -> TensorHeader,
+    ) -> Result<()> {
         *sample.user_header_mut() = stamp();
         sample.send().with_context(ErrorKind::Transport, || {
             format!("output {name:?}: send failed")
@@ -96,7 +102,8 @@ impl SharedOutput {
     /// the graph consumers have acknowledged it.
     pub(super) fn finish(&self, name: &str, stamp: impl FnOnce() -> TensorHeader) -> Result<()> {
         self.port.deliver_to_all();
-        self.send(name, 0, |_| {}, stamp)?;
+        let sample = self.loan(name, 0)?;
+        self.send(name, sample, stamp)?;
         self.wait_for_acks(name);
         Ok(())
     }

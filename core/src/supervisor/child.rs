@@ -5,13 +5,14 @@ use super::restart::History;
 use super::{Supervisor, process, summary};
 use crate::counters::Counters;
 use crate::error::{Context, ErrorKind, Result};
+use crate::graph::exec::Program;
 use crate::node;
 use crate::stats::NodeStats;
 use crate::transport::Ipc;
 use iceoryx2::port::subscriber::Subscriber;
+use std::collections::HashSet;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -31,7 +32,7 @@ pub(super) enum State {
 
 pub(super) struct Proc {
     pub(super) id: String,
-    pub(super) exe: PathBuf,
+    pub(super) program: Program,
     pub(super) policy: crate::graph::RestartSpec,
     pub(super) is_source: bool,
     pub(super) state: State,
@@ -48,7 +49,7 @@ pub(super) struct Proc {
     /// The last error line the node logged, for the failure message.
     pub(super) last_error: Arc<Mutex<Option<String>>>,
     /// Error lines already shown, so a node restarted into the same error says it once.
-    pub(super) shown_errors: Arc<Mutex<std::collections::HashSet<String>>>,
+    pub(super) shown_errors: Arc<Mutex<HashSet<String>>>,
     pub(super) stats_sub: Subscriber<Ipc, NodeStats, ()>,
     /// Latest statistics of the current incarnation.
     pub(super) stats: NodeStats,
@@ -63,7 +64,7 @@ impl Supervisor<'_> {
     pub(super) fn spawn(&mut self, i: usize) -> Result<()> {
         let spec = self.graph.node(&self.procs[i].id).expect("node exists");
         let p = &mut self.procs[i];
-        let mut cmd = Command::new(&p.exe);
+        let mut cmd = p.program.command();
         cmd.args(&spec.args)
             .env(node::env::GRAPH, &self.graph_path)
             .env(node::env::NODE, &p.id)
@@ -85,7 +86,7 @@ impl Supervisor<'_> {
             cmd.env(node::env::MAX_FRAMES, n.to_string());
         }
         let mut child = process::spawn(cmd).with_context(ErrorKind::Io, || {
-            format!("cannot start node {:?} ({})", p.id, p.exe.display())
+            format!("cannot start node {:?} ({})", p.id, p.program)
         })?;
         let pid = child.id();
         for stream in [
@@ -103,19 +104,7 @@ impl Supervisor<'_> {
         {
             let id = p.id.clone();
             let (last_error, shown) = (p.last_error.clone(), p.shown_errors.clone());
-            std::thread::spawn(move || {
-                for line in BufReader::new(stream).lines().map_while(|l| l.ok()) {
-                    if let Some(message) = line.trim_start().strip_prefix("ERROR ") {
-                        let message = message.trim().to_string();
-                        *last_error.lock().expect("not poisoned") = Some(message.clone());
-                        // An incarnation restarted into the error its predecessor gave.
-                        if !shown.lock().expect("not poisoned").insert(message) {
-                            continue;
-                        }
-                    }
-                    eprintln!("{id:>12} | {line}");
-                }
-            });
+            std::thread::spawn(move || forward_log(&id, stream, &last_error, &shown));
         }
         // The child is reaped with wait4 (for its resource accounting), not through `child`.
         drop(child);
@@ -125,6 +114,35 @@ impl Supervisor<'_> {
         Ok(())
     }
 }
+
+/// Forward a node's log lines to this terminal under its id, keeping its last error for
+/// the failure message. An error, with the lines that continue it (a Python traceback), is
+/// shown once: an incarnation restarted into the error its predecessor gave does not
+/// repeat it.
+fn forward_log(
+    id: &str,
+    stream: Box<dyn std::io::Read + Send>,
+    last_error: &Mutex<Option<String>>,
+    shown: &Mutex<HashSet<String>>,
+) {
+    let mut repeated = false;
+    for line in BufReader::new(stream).lines().map_while(|l| l.ok()) {
+        let record = line.trim_start();
+        if let Some(message) = record.strip_prefix("ERROR ") {
+            let message = message.trim().to_string();
+            *last_error.lock().expect("not poisoned") = Some(message.clone());
+            repeated = !shown.lock().expect("not poisoned").insert(message);
+        } else if LEVELS.iter().any(|l| record.starts_with(l)) {
+            repeated = false;
+        }
+        if !repeated {
+            eprintln!("{id:>12} | {line}");
+        }
+    }
+}
+
+/// How the node SDK's log records start (any other line continues the record before it).
+const LEVELS: [&str; 4] = ["WARN ", "INFO ", "DEBUG ", "TRACE "];
 
 impl Proc {
     /// What the dead incarnation held and never settled is lost with it: count it, so the

@@ -83,7 +83,7 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
     let mut procs = Vec::new();
     for n in start_order(graph).into_iter().filter(|n| !n.remote) {
         let id = (*n.id).clone();
-        let exe = exec::resolve_exec(graph, &n.exec).map_err(Error::configuration)?;
+        let program = exec::resolve_program(graph, n).map_err(Error::configuration)?;
         let ports = (n.inputs.len(), n.outputs.len());
         let counters = counters_path(&namespace, &id);
         Counters::create(&counters, ports.0, ports.1)?;
@@ -93,7 +93,7 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
             .context(ErrorKind::Transport, "cannot subscribe to node statistics")?;
         procs.push(Proc {
             id,
-            exe,
+            program,
             policy: n.restart(),
             is_source: n.is_source(),
             state: State::Stopped,

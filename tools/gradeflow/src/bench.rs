@@ -52,6 +52,17 @@ pub struct IpcArgs {
     /// Write one JSON record per transport and size here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// The interpreter of the Python transports, with the gradeflow package installed
+    /// (default: `$GRADEFLOW_PYTHON`, else `$VIRTUAL_ENV/bin/python`, else `python3`).
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// The dora CLI of the dora-python transport (default: `dora` on PATH); its peers run
+    /// on the `python` beside it.
+    #[arg(long)]
+    dora: Option<PathBuf>,
+    /// The dora peer's files.
+    #[arg(long, default_value = "tools/bench/dora")]
+    dora_dir: PathBuf,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize, Debug)]
@@ -70,6 +81,10 @@ pub enum Transport {
     Raw,
     /// A Unix domain stream socket: the copying baseline.
     Uds,
+    /// Python to Python through the gradeflow package (`python -m gradeflow.bench_peer`).
+    Python,
+    /// Python to Python through dora-rs 1.1's Python API (`tools/bench/dora`, `dora run`).
+    DoraPython,
 }
 
 impl Transport {
@@ -78,6 +93,8 @@ impl Transport {
             Transport::Sdk => "gradeflow-sdk",
             Transport::Raw => "iceoryx2-raw",
             Transport::Uds => "unix-socket",
+            Transport::Python => "python-sdk",
+            Transport::DoraPython => "dora-python",
         }
     }
 }
@@ -113,7 +130,7 @@ enum Role {
 
 /// What a receiver reports back on stdout.
 #[derive(Serialize, Deserialize)]
-struct PeerResult {
+pub struct PeerResult {
     latencies_ns: Vec<u64>,
     burst_msgs_per_s: f64,
 }
@@ -194,6 +211,12 @@ fn print_ratios(records: &[Record], bytes: usize) {
     if let (Some(s), Some(u)) = (p50(Transport::Sdk), p50(Transport::Uds)) {
         parts.push(format!("socket/sdk p50 = {:.1}×", u / s));
     }
+    if let (Some(s), Some(p)) = (p50(Transport::Sdk), p50(Transport::Python)) {
+        parts.push(format!("python/sdk p50 = {:.2}×", p / s));
+    }
+    if let (Some(p), Some(d)) = (p50(Transport::Python), p50(Transport::DoraPython)) {
+        parts.push(format!("dora-python/python p50 = {:.1}×", d / p));
+    }
     if !parts.is_empty() {
         println!("{:>14} {}", "", parts.join(", "));
     }
@@ -209,26 +232,49 @@ fn measure(
     dir: &Path,
 ) -> Result<PeerResult> {
     let tag = format!("{}-{}-{bytes}-{round}", std::process::id(), t.name());
+    // Large frames at a lower rate so each one is delivered before the next is produced.
+    let period_us = (bytes as u64 / 1024).clamp(1000, 20_000);
+    let burst = (256 * 1024 * 1024 / bytes as u64).clamp(32, 2000);
     let endpoint = match t {
-        Transport::Sdk => {
+        Transport::Sdk | Transport::Python => {
             let path = dir.join(format!("{tag}.toml"));
             std::fs::write(&path, bench_graph(&tag, bytes, args.wake))?;
             path.display().to_string()
         }
         Transport::Raw => format!("gradeflow-bench/{tag}"),
         Transport::Uds => dir.join(format!("{tag}.sock")).display().to_string(),
+        // A dora turn is a dataflow that `dora run` starts, not a pair of peers.
+        Transport::DoraPython => {
+            let dora = crate::bench_dora::Dora::find(args.dora.as_deref(), &args.dora_dir)?;
+            return dora.measure(bytes, (count, WARMUP, burst, period_us), dir, &tag);
+        }
     };
-    // Large frames at a lower rate so each one is delivered before the next is produced.
-    let period_us = (bytes as u64 / 1024).clamp(1000, 20_000);
-    let burst = (256 * 1024 * 1024 / bytes as u64).clamp(32, 2000);
     let peer = |role: &str| -> Result<std::process::Child> {
-        Command::new(std::env::current_exe()?)
-            .args(["bench-peer", "--role", role, "--transport"])
-            .arg(format!("{t:?}").to_lowercase())
+        let mut cmd = match t {
+            // The wake-up mode is the bench graph's, which the Python SDK reads too.
+            Transport::Python => {
+                let mut cmd = Command::new(python(args)?);
+                cmd.args(["-m", "gradeflow.bench_peer"]);
+                cmd
+            }
+            _ => {
+                let mut cmd = Command::new(std::env::current_exe()?);
+                cmd.args(["bench-peer", "--transport"])
+                    .arg(format!("{t:?}").to_lowercase())
+                    .arg("--wake")
+                    .arg(format!("{:?}", args.wake).to_lowercase());
+                cmd
+            }
+        };
+        cmd.args(["--role", role])
             .args(["--bytes", &bytes.to_string(), "--count", &count.to_string()])
-            .args(["--warmup", "20", "--burst", &burst.to_string()])
-            .args(["--period-us", &period_us.to_string(), "--wake"])
-            .arg(format!("{:?}", args.wake).to_lowercase())
+            .args([
+                "--warmup",
+                &WARMUP.to_string(),
+                "--burst",
+                &burst.to_string(),
+            ])
+            .args(["--period-us", &period_us.to_string()])
             .args(["--endpoint", &endpoint])
             .stdout(Stdio::piped())
             .spawn()
@@ -243,6 +289,17 @@ fn measure(
     }
     serde_json::from_slice(&out.stdout).context("bad peer output")
 }
+
+/// The interpreter of the Python transports.
+fn python(args: &IpcArgs) -> Result<PathBuf> {
+    match &args.python {
+        Some(p) => Ok(p.clone()),
+        None => gradeflow_core::graph::exec::default_python().map_err(anyhow::Error::msg),
+    }
+}
+
+/// Messages sent before the timed ones, while the receiver settles.
+const WARMUP: u64 = 20;
 
 /// Latency quantiles of the pooled samples; throughput is the median round's burst.
 fn record(t: Transport, bytes: usize, mut lat: Vec<u64>, mut bursts: Vec<f64>) -> Result<Record> {
@@ -301,6 +358,9 @@ pub fn peer(a: PeerArgs) -> Result<ExitCode> {
         (Transport::Raw, Role::Rx) => emit(raw_rx(&a)?)?,
         (Transport::Uds, Role::Tx) => uds_tx(&a)?,
         (Transport::Uds, Role::Rx) => emit(uds_rx(&a)?)?,
+        (Transport::Python | Transport::DoraPython, _) => {
+            bail!("the Python transports' peers are Python scripts, not bench-peer")
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

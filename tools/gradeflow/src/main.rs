@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_bridge;
+mod bench_dora;
 mod eval;
 mod fake_dca1000;
 mod monitor;

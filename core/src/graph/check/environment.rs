@@ -3,10 +3,9 @@
 
 use super::check_contract;
 use crate::contract::Contract;
-use crate::graph::exec::{query_contract, resolve_exec};
+use crate::graph::exec::{Program, query_contract, resolve_program};
 use crate::graph::{Diagnostics, Graph};
 use std::collections::HashMap;
-use std::path::PathBuf;
 
 /// Resolve every executable and check every node against its contract, then let the
 /// nodes that validate their files (models, …) check them, and compare how tensors packed
@@ -15,14 +14,14 @@ pub fn check_environment(graph: &Graph) -> Diagnostics {
     let mut rep = graph.reporter();
     // One lookup and one `--contract` per distinct executable, not per node: a large graph
     // repeats a few kinds of node many times.
-    let mut resolved: HashMap<&str, Result<PathBuf, String>> = HashMap::new();
-    let mut asked: HashMap<PathBuf, Result<Contract, String>> = HashMap::new();
+    let mut resolved: HashMap<(&str, Option<&str>), Result<Program, String>> = HashMap::new();
+    let mut asked: HashMap<Program, Result<Contract, String>> = HashMap::new();
     let mut validating = vec![];
     for n in graph.nodes() {
         let id = &n.id;
         let exe = resolved
-            .entry(&n.exec)
-            .or_insert_with(|| resolve_exec(graph, &n.exec));
+            .entry((&n.exec, n.python.as_deref().map(String::as_str)))
+            .or_insert_with(|| resolve_program(graph, n));
         let exe = match exe {
             Err(msg) => {
                 rep.error(n.exec.span(), format!("node.{id}.exec"), msg.clone());

@@ -1,0 +1,62 @@
+"""Nearest obstacle per image column, from GRADE's refined depth.
+
+Input `depth`: metric depth, f32 [H, W] in metres (REP 118; NaN or 0 where unknown), such
+as `diffusion/depth`. Output `nearest`: f32 [W], per image column the distance to the
+nearest obstacle in metres, +inf where the column holds none within `max_range_m`
+(REP 117's "no return").
+
+The floor and the ceiling are near but not obstacles: only the rows of the band
+`rows` (fractions of the image height, top to bottom) are searched. A single speckle must
+not stop a robot, so a column's distance is a low quantile (`quantile`) of its depths,
+not their minimum.
+"""
+
+import warnings
+
+import numpy as np
+
+import gradeflow as gf
+
+contract = (
+    gf.Contract("nearest_obstacle", "nearest obstacle distance per image column, from metric depth")
+    .param(gf.Param.array("rows", default=[0.3, 0.7], min=0.0, max=1.0,
+                          help="the band of rows searched, as fractions of the height (top, bottom)"))
+    .param(gf.Param.float("quantile", default=0.05, min=0.0, max=1.0,
+                          help="the quantile of a column's depths taken as its distance"))
+    .param(gf.Param.float("min_range_m", default=0.2, min=0.0, help="nearer depths are not returns"))
+    .param(gf.Param.float("max_range_m", default=10.0, above=0.0, help="farther columns report +inf"))
+    .input(gf.Port("depth", dtype="f32", shape=["H", "W"]))
+    .output(gf.Port("nearest", dtype="f32", shape=["W"]))
+)
+
+
+def nearest_per_column(depth, rows, quantile, min_range, max_range):
+    """Per column of `depth` [H, W], the `quantile` of its valid depths in the band `rows`."""
+    h = depth.shape[0]
+    top = int(round(rows[0] * h))
+    bottom = max(int(round(rows[1] * h)), top + 1)
+    band = depth[top:bottom]
+    valid = np.isfinite(band) & (band >= min_range) & (band <= max_range)
+    # NaN outside the valid returns: nanquantile skips them, and a column of none is NaN
+    # (with a warning for each such column, which is expected here).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        d = np.nanquantile(np.where(valid, band, np.nan), quantile, axis=0)
+    return np.where(np.isnan(d), np.inf, d).astype(np.float32)
+
+
+def body(node):
+    rows = node.param("rows")
+    if len(rows) != 2 or not rows[0] < rows[1]:
+        raise gf.ConfigurationError(f'param "rows": (top, bottom) with top < bottom, got {rows}')
+    quantile = node.param("quantile")
+    min_range, max_range = node.param("min_range_m"), node.param("max_range_m")
+    out = node.output("nearest")
+    for s in node.inputs():
+        depth = s["depth"]  # a read-only view of the shared-memory sample
+        with out.loan(s.meta, [depth.shape[1]]) as nearest:
+            nearest[:] = nearest_per_column(depth, rows, quantile, min_range, max_range)
+
+
+if __name__ == "__main__":
+    gf.run(contract, body)
