@@ -11,8 +11,6 @@ not stop a robot, so a column's distance is a low quantile (`quantile`) of its d
 not their minimum.
 """
 
-import warnings
-
 import numpy as np
 
 import gradeflow as gf
@@ -37,12 +35,12 @@ def nearest_per_column(depth, rows, quantile, min_range, max_range):
     bottom = max(int(round(rows[1] * h)), top + 1)
     band = depth[top:bottom]
     valid = np.isfinite(band) & (band >= min_range) & (band <= max_range)
-    # NaN outside the valid returns: nanquantile skips them, and a column of none is NaN
-    # (with a warning for each such column, which is expected here).
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        d = np.nanquantile(np.where(valid, band, np.nan), quantile, axis=0)
-    return np.where(np.isnan(d), np.inf, d).astype(np.float32)
+    # Invalid depths sort last as +inf; a column's quantile is its k-th smallest valid one
+    # (the lower quantile: no interpolation), and +inf in a column with none.
+    d = np.sort(np.where(valid, band, np.inf), axis=0)
+    n = valid.sum(axis=0)
+    k = np.floor(quantile * np.maximum(n - 1, 0)).astype(np.intp)
+    return d[k, np.arange(d.shape[1])].astype(np.float32, copy=False)
 
 
 def body(node):

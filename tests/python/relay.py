@@ -2,12 +2,15 @@
 
 It relays its input to its output: by a loan filled in place (`mode = "loan"`) or by
 `publish` of a copy (`mode = "publish"`). Params let a test make it misbehave: raise an
-exception at a frame, or publish the wrong dtype or shape. `report` names a JSON file it
+exception at a frame, or publish the wrong dtype or shape; `ticker` runs a second
+thread that counts while the node waits for frames. `report` names a JSON file it
 writes at the end: frames seen, and for the first frame where the input array's data and
 the loaned output's data lie (the mapping of /proc/self/maps that holds them).
 """
 
 import json
+import threading
+import time
 
 import numpy as np
 
@@ -20,6 +23,7 @@ contract = (
     .param(gf.Param.int("fail_epochs", default=1, help="only the first N incarnations fail"))
     .param(gf.Param.string("wrong", default="", one_of=["", "dtype", "shape"], help="publish the wrong dtype or shape"))
     .param(gf.Param.string("report", default="", help="write what the node saw here (JSON)"))
+    .param(gf.Param.bool("ticker", default=False, help="count in a second thread while the node runs"))
     .input(gf.Port("x"))
     .output(gf.Port("y", same_as="x"))
 )
@@ -40,6 +44,17 @@ def body(node):
     fail = fail_at >= 0 and node.epoch < node.param("fail_epochs")
     out = node.output("y")
     seen, first = 0, None
+    ticks, done = [0], threading.Event()
+
+    def tick():
+        while not done.is_set():
+            ticks[0] += 1
+            time.sleep(0.001)
+
+    ticker = threading.Thread(target=tick) if node.param("ticker") else None
+    started = time.monotonic()
+    if ticker:
+        ticker.start()
     for s in node.inputs():
         x = s["x"]
         if fail and s.frame_id >= fail_at:
@@ -62,9 +77,14 @@ def body(node):
                         "bytes": int(x.nbytes),
                     }
         seen += 1
+    done.set()
+    if ticker:
+        ticker.join()
     if node.param("report"):
+        report = {"frames": seen, "first": first, "epoch": node.epoch}
+        report.update(ticks=ticks[0], seconds=time.monotonic() - started)
         with open(node.param("report"), "w") as f:
-            json.dump({"frames": seen, "first": first, "epoch": node.epoch}, f)
+            json.dump(report, f)
 
 
 if __name__ == "__main__":

@@ -305,6 +305,27 @@ fn a_python_exception_fails_the_node_with_its_traceback_and_the_restart_policy_a
 }
 
 #[test]
+fn a_python_nodes_other_threads_run_while_it_waits_for_frames() {
+    let _serial = serial();
+    let s = Scratch::new("py-threads");
+    let g = relay_graph(
+        &s,
+        "[64, 256]",
+        20.0,
+        r#"{ ticker = true, report = "{dir}/relay.json" }"#,
+        r#"{ policy = "never" }"#,
+    );
+    let mut run = start_run(&s, &g, &["--frames", "40"]);
+    let status = wait_for(&mut run, Duration::from_secs(60));
+    assert!(status.success(), "{}", log(&s));
+    let relay = s.json("relay.json");
+    let per_s = relay["ticks"].as_f64().unwrap() / relay["seconds"].as_f64().unwrap();
+    // A thread that sleeps 1 ms per tick makes several hundred a second. Were the GIL held
+    // while the node waits 50 ms for each frame, it would tick about once a frame.
+    assert!(per_s > 200.0, "{per_s:.0} ticks/s: {relay}");
+}
+
+#[test]
 fn sigint_stops_a_graph_with_python_nodes() {
     let _serial = serial();
     let s = Scratch::new("py-sigint");

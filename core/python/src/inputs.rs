@@ -3,6 +3,7 @@
 
 use crate::arrays::{self, Access};
 use crate::errors::IntoPy;
+use crate::gil;
 use crate::meta::{PyFrameMeta, PyHeader};
 use gradeflow_core::node::{InputSet, Inputs, Received};
 use numpy::PyUntypedArray;
@@ -27,11 +28,11 @@ impl PyInputs {
         slf
     }
 
-    fn __next__(&mut self) -> PyResult<Option<PyInputSet>> {
+    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyInputSet>> {
         let Some(inputs) = self.0.as_mut() else {
             return Ok(None);
         };
-        Ok(inputs.recv().py()?.map(PyInputSet))
+        Ok(gil::released(py, || inputs.recv()).py()?.map(PyInputSet))
     }
 
     /// Never be woken by a producer: look for new data every `seconds` instead (for

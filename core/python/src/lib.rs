@@ -6,6 +6,7 @@
 mod arrays;
 mod contract;
 mod errors;
+mod gil;
 mod inputs;
 mod meta;
 mod node;

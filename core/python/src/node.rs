@@ -3,6 +3,7 @@
 
 use crate::contract::PyContract;
 use crate::errors::{self, IntoPy};
+use crate::gil;
 use crate::inputs::PyInputs;
 use crate::meta::PyFrameMeta;
 use crate::outputs::PyOutput;
@@ -160,9 +161,10 @@ impl PyNode {
     }
 
     /// Sleep `seconds`, waking early on a stop request; returns whether to keep going.
-    fn sleep(&self, seconds: f64) -> PyResult<bool> {
+    fn sleep(&self, py: Python<'_>, seconds: f64) -> PyResult<bool> {
         let d = Duration::try_from_secs_f64(seconds.max(0.0)).unwrap_or(Duration::MAX);
-        Ok(self.ctx()?.sleep(d))
+        let ctx = self.ctx()?;
+        Ok(gil::released(py, || ctx.sleep(d)))
     }
 
     /// Count frames lost without a queue noticing: `remote` for frames lost between hosts,
@@ -187,8 +189,9 @@ impl PyFrames {
         slf
     }
 
-    fn __next__(&mut self) -> PyResult<Option<PyFrameMeta>> {
+    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyFrameMeta>> {
         let ctx = self.scope.get()?;
-        Ok(ctx.next_frame(&mut self.pacer).map(PyFrameMeta))
+        let pacer = &mut self.pacer;
+        Ok(gil::released(py, || ctx.next_frame(pacer)).map(PyFrameMeta))
     }
 }

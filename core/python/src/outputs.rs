@@ -3,6 +3,7 @@
 
 use crate::arrays::{self, Access};
 use crate::errors::{IntoPy, to_py};
+use crate::gil;
 use crate::meta::PyFrameMeta;
 use gradeflow_core::Error;
 use gradeflow_core::graph::{Dim, spec::shape_to_string};
@@ -80,7 +81,7 @@ impl PyOutput {
                 .cast_into::<PyUntypedArray>()?
         };
         let shape: Vec<u64> = contiguous.shape().iter().map(|&n| n as u64).collect();
-        let mut loan = self.0.loan(meta.0, &shape).py()?;
+        let mut loan = gil::released(py, || self.0.loan(meta.0, &shape)).py()?;
         let dst = loan.payload_mut();
         // SAFETY: the array is C-contiguous with the output's dtype and the loan's shape,
         // so its data is exactly `dst.len()` bytes, and it is not the loaned sample.
@@ -88,14 +89,14 @@ impl PyOutput {
             let src = (*contiguous.as_array_ptr()).fields.data as *const u8;
             std::ptr::copy_nonoverlapping(src, dst.as_mut_ptr(), dst.len());
         }
-        loan.send().py()
+        gil::released(py, || loan.send()).py()
     }
 
     /// Loan the next sample for frame `meta`, of `shape` (default: the declared shape,
     /// when it has no symbols), to fill in place: `with out.loan(meta) as buf: buf[:] = …`
     /// sends it at the end of the block (and returns it unsent if the block raises).
     #[pyo3(signature = (meta, shape=None))]
-    fn loan(&self, meta: PyFrameMeta, shape: Option<Vec<u64>>) -> PyResult<PyLoan> {
+    fn loan(&self, py: Python<'_>, meta: PyFrameMeta, shape: Option<Vec<u64>>) -> PyResult<PyLoan> {
         let shape = match shape {
             Some(s) => s,
             None => self
@@ -113,7 +114,7 @@ impl PyOutput {
                 })
                 .collect::<PyResult<_>>()?,
         };
-        let loan = self.0.loan(meta.0, &shape).py()?;
+        let loan = gil::released(py, || self.0.loan(meta.0, &shape)).py()?;
         Ok(PyLoan {
             output: self.0.clone(),
             loan: Some(loan),
@@ -123,8 +124,8 @@ impl PyOutput {
     }
 
     /// Send end of stream now (it is sent on every output when the body returns).
-    fn finish(&self) -> PyResult<()> {
-        self.0.finish().py()
+    fn finish(&self, py: Python<'_>) -> PyResult<()> {
+        gil::released(py, || self.0.finish()).py()
     }
 }
 
@@ -198,7 +199,7 @@ impl PyLoan {
             .take()
             .ok_or_else(|| PyRuntimeError::new_err("the loan was already sent"))?;
         self.close_views(py)?;
-        loan.send().py()
+        gil::released(py, || loan.send()).py()
     }
 
     fn __enter__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyUntypedArray>> {
