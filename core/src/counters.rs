@@ -13,7 +13,10 @@
 //!
 //! Layout (native-endian u64 words): magic, version, input count, output count, then one
 //! block of `WORDS` (8) words per output and per input, in the order of the node's entry in
-//! the graph file (outputs, then inputs, each sorted by name, connected or not).
+//! the graph file (outputs, then inputs, each sorted by name, connected or not), then per
+//! input a histogram of `LATENCY_BUCKETS` words: how long its frames took from their
+//! publication to their delivery to the node ([`latency_bucket`]), which the run summary
+//! gives per edge.
 
 use crate::error::{Context, Error, ErrorKind, Result};
 use memmap2::MmapMut;
@@ -21,10 +24,36 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 const MAGIC: u64 = u64::from_le_bytes(*b"gflowcnt");
-const VERSION: u64 = 1;
+const VERSION: u64 = 2;
 const HEADER_WORDS: usize = 4;
 /// Words per port block.
 const WORDS: usize = 8;
+/// Buckets of an input's latency histogram.
+pub const LATENCY_BUCKETS: usize = 64;
+/// The upper end of the first latency bucket.
+const LATENCY_FLOOR_NS: f64 = 10_000.0;
+/// Buckets per doubling of the latency: each is 26 % wide, so a quantile read from the
+/// histogram is within 13 % of the true one.
+const BUCKETS_PER_OCTAVE: f64 = 3.0;
+
+/// The histogram bucket of a publication-to-delivery latency: 0 below 10 µs, then
+/// 2^(1/3)-wide buckets; the last (from about 16 s) holds everything longer.
+pub fn latency_bucket(ns: u64) -> usize {
+    let ns = ns as f64;
+    if ns < LATENCY_FLOOR_NS {
+        return 0;
+    }
+    let b = 1.0 + (BUCKETS_PER_OCTAVE * (ns / LATENCY_FLOOR_NS).log2()).floor();
+    (b as usize).min(LATENCY_BUCKETS - 1)
+}
+
+/// The latency a bucket stands for (ns): the geometric middle of its bounds.
+fn bucket_latency_ns(b: usize) -> f64 {
+    match b {
+        0 => LATENCY_FLOOR_NS / 2.0,
+        b => LATENCY_FLOOR_NS * 2f64.powf((b as f64 - 0.5) / BUCKETS_PER_OCTAVE),
+    }
+}
 
 /// What an output counts, as word offsets in its block.
 #[derive(Debug, Clone, Copy)]
@@ -79,6 +108,8 @@ pub struct Snapshot {
     pub outputs: Vec<[u64; WORDS]>,
     /// One block per input, indexed by [`InputCount`], in the entry's input order (by name).
     pub inputs: Vec<[u64; WORDS]>,
+    /// Per input, its latency histogram ([`latency_bucket`]).
+    pub latency: Vec<Vec<u64>>,
 }
 
 impl Snapshot {
@@ -90,6 +121,24 @@ impl Snapshot {
     /// What input `port` counted; 0 for a port the file does not have.
     pub fn input(&self, port: usize, what: InputCount) -> u64 {
         self.inputs.get(port).map_or(0, |b| b[what as usize])
+    }
+
+    /// The `q` quantile (0–1) of input `port`'s publication-to-delivery latency in
+    /// milliseconds, to within 13 %; `None` before its first delivery.
+    pub fn latency_quantile_ms(&self, port: usize, q: f64) -> Option<f64> {
+        let hist = self.latency.get(port)?;
+        let n: u64 = hist.iter().sum();
+        if n == 0 {
+            return None;
+        }
+        // The smallest bucket holding at least a fraction q of the samples.
+        let rank = ((q * n as f64).ceil() as u64).clamp(1, n);
+        let mut seen = 0;
+        let b = hist.iter().position(|&c| {
+            seen += c;
+            seen >= rank
+        })?;
+        Some(bucket_latency_ns(b) / 1e6)
     }
 
     /// Frames input `port` took in and had not yet delivered or discarded.
@@ -104,7 +153,7 @@ impl Snapshot {
 }
 
 fn words(inputs: usize, outputs: usize) -> usize {
-    HEADER_WORDS + WORDS * (inputs + outputs)
+    HEADER_WORDS + WORDS * (inputs + outputs) + LATENCY_BUCKETS * inputs
 }
 
 impl Counters {
@@ -135,9 +184,22 @@ impl Counters {
             outputs,
         };
         let want = [MAGIC, VERSION, inputs as u64, outputs as u64];
+        let header =
+            |i: usize| (counters.len() > i).then(|| counters.word(i).load(Ordering::Relaxed));
+        if header(0) == Some(MAGIC) && header(1).is_some_and(|v| v != VERSION) {
+            // The supervisor and this node were built from different versions of the core.
+            return Err(Error::new(
+                ErrorKind::Configuration,
+                format!(
+                    "{}: laid out by counters version {}, this node reads version {VERSION}: \
+                     rebuild the workspace (and a Python node's package: core/python/install.sh)",
+                    doing(),
+                    header(1).unwrap_or_default()
+                ),
+            ));
+        }
         let len_ok = counters.len() == words(inputs, outputs);
-        if !len_ok || (0..HEADER_WORDS).any(|i| counters.word(i).load(Ordering::Relaxed) != want[i])
-        {
+        if !len_ok || (0..HEADER_WORDS).any(|i| header(i) != Some(want[i])) {
             return Err(Error::new(
                 ErrorKind::Io,
                 format!(
@@ -207,6 +269,18 @@ impl Counters {
         self.output_word(port, what).store(v, Ordering::Relaxed);
     }
 
+    fn latency_word(&self, port: usize, bucket: usize) -> &AtomicU64 {
+        assert!(port < self.inputs && bucket < LATENCY_BUCKETS);
+        let start = HEADER_WORDS + WORDS * (self.outputs + self.inputs);
+        self.word(start + LATENCY_BUCKETS * port + bucket)
+    }
+
+    /// Count a frame of input `port` delivered `ns` after its publication.
+    pub fn add_latency(&self, port: usize, ns: u64) {
+        self.latency_word(port, latency_bucket(ns))
+            .fetch_add(1, Ordering::Relaxed);
+    }
+
     /// Add `n` to what input `port` counts (nothing is written for `n == 0`).
     pub fn add_input(&self, port: usize, what: InputCount, n: u64) {
         if n > 0 {
@@ -230,6 +304,13 @@ impl Counters {
             inputs: (0..self.inputs)
                 .map(|p| block(HEADER_WORDS + WORDS * (self.outputs + p)))
                 .collect(),
+            latency: (0..self.inputs)
+                .map(|p| {
+                    (0..LATENCY_BUCKETS)
+                        .map(|b| self.latency_word(p, b).load(Ordering::Relaxed))
+                        .collect()
+                })
+                .collect(),
         }
     }
 }
@@ -237,6 +318,62 @@ impl Counters {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_of_another_version_is_refused_saying_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("n.counters");
+        Counters::create(&path, 1, 1).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[8..16].copy_from_slice(&1u64.to_ne_bytes());
+        std::fs::write(&path, bytes).unwrap();
+        let err = Counters::open(&path, 1, 1).err().expect("refused").to_string();
+        assert!(err.contains("counters version 1") && err.contains("rebuild"), "{err}");
+    }
+
+    #[test]
+    fn latency_quantiles_come_back_within_the_bucket_width() {
+        let c = Counters::in_memory(2, 0);
+        // 1,000 latencies spread from 50 µs to 500 ms, on input 1 only.
+        let lat: Vec<u64> = (0..1000).map(|i| 50_000 + i * 500_000).collect();
+        for &ns in &lat {
+            c.add_latency(1, ns);
+        }
+        let s = c.snapshot();
+        assert_eq!(
+            s.latency_quantile_ms(0, 0.5),
+            None,
+            "nothing delivered on input 0"
+        );
+        for q in [0.01, 0.5, 0.9, 0.99] {
+            let truth = lat[((q * 1000.0) as usize).min(999)] as f64 / 1e6;
+            let got = s.latency_quantile_ms(1, q).unwrap();
+            assert!(
+                (got / truth - 1.0).abs() < 0.13,
+                "q {q}: {got} ms, truly {truth} ms"
+            );
+        }
+    }
+
+    #[test]
+    fn latency_buckets_cover_microseconds_to_seconds() {
+        assert_eq!(latency_bucket(0), 0);
+        assert_eq!(latency_bucket(9_999), 0);
+        assert_eq!(latency_bucket(10_000), 1);
+        assert_eq!(latency_bucket(20_000), 4, "three buckets per doubling");
+        assert!(
+            latency_bucket(10_000_000_000) < LATENCY_BUCKETS - 1,
+            "10 s is resolved"
+        );
+        assert_eq!(latency_bucket(u64::MAX), LATENCY_BUCKETS - 1);
+        for b in 1..LATENCY_BUCKETS - 1 {
+            assert_eq!(
+                latency_bucket(bucket_latency_ns(b) as u64),
+                b,
+                "bucket {b}'s middle"
+            );
+        }
+    }
 
     #[test]
     fn counts_made_through_one_mapping_are_read_through_another() {

@@ -14,6 +14,64 @@ fn u(v: &serde_json::Value) -> u64 {
 }
 
 #[test]
+fn the_run_summary_breaks_latency_down_by_edge() {
+    let _serial = serial();
+    let s = Scratch::new("edge-latency");
+    // The sink aligns its two inputs: the direct one waits for its partner, which a slow
+    // node delays by 60 ms; the slow node's own input and output are quick hops.
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-synth"
+params = { rate_hz = 10.0, dtype = "f32", shape = [64, 64] }
+[node.outputs.tensor]
+dtype = "f32"
+shape = [64, 64]
+
+[[node]]
+id = "slow"
+exec = "gradeflow-passthrough"
+params = { delay_ms = 60.0 }
+inputs = { in = "src/tensor" }
+[node.outputs.out]
+dtype = "f32"
+shape = [64, 64]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+align = { timeout_ms = 1000 }
+inputs = { late = "slow/out", direct = "src/tensor" }
+"#,
+    );
+    let mut run = start_run(&s, &graph, &["--frames", "30"]);
+    let status = wait_for(&mut run, Duration::from_secs(60));
+    assert!(status.success(), "{}", log(&s));
+    let summary = s.json("summary.json");
+    let p50 = |to: &str| {
+        let e = summary["edges"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["to"] == to)
+            .unwrap_or_else(|| panic!("no edge into {to}: {summary}"));
+        e["latency_p50_ms"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{e}"))
+    };
+    let (waiting, quick_in, quick_out) = (p50("sink.direct"), p50("slow.in"), p50("sink.late"));
+    assert!(
+        (45.0..150.0).contains(&waiting),
+        "sink.direct waits ~60 ms: {summary}"
+    );
+    assert!(quick_in < 20.0 && quick_out < 20.0, "quick hops: {summary}");
+}
+
+#[test]
 fn four_node_graph_moves_1000_frames_without_loss() {
     let _serial = serial();
     let s = Scratch::new("lossless");

@@ -220,11 +220,16 @@ impl Inputs {
             meta.acq_time_ns = 0;
         }
         self.accounting.stats.borrow_mut().frames_in += 1;
+        let now = now_ns();
+        let counters = &self.accounting.counters;
         for (port, item) in self.ports.iter().zip(&set.items) {
-            if item.is_some() {
-                self.accounting
-                    .counters
-                    .add_input(port.counter, InputCount::Delivered, 1);
+            if let Some(r) = item {
+                counters.add_input(port.counter, InputCount::Delivered, 1);
+                // Publication to delivery: the edge's transport, queueing and alignment.
+                let published = r.header().pub_time_ns;
+                if published > 0 {
+                    counters.add_latency(port.counter, now.saturating_sub(published));
+                }
             }
         }
         if self.sink {

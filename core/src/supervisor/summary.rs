@@ -153,7 +153,13 @@ impl NodeSummary {
 /// counters ([`crate::counters`]). Every frame the producer published is in exactly one
 /// of: `overflow`, `missed`, or `received`; every frame received is in exactly one of
 /// `delivered`, `stale`, `unmatched`, `expired`, `malformed`, `lost_in_crash`, `held`.
-#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+///
+/// `latency_p50_ms` / `latency_p99_ms`: how long the delivered frames took from their
+/// publication to their delivery to the consumer's body (transport, queueing behind the
+/// consumer, waiting for the partners of an aligned set), to within 13 %: the per-hop
+/// breakdown of a pipeline's latency, beside each node's own acquisition-to-publication
+/// latency.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct EdgeSummary {
     /// `node/output`.
     pub from: String,
@@ -182,6 +188,10 @@ pub struct EdgeSummary {
     pub missed: u64,
     /// Still queued in the consumer when the run ended.
     pub held: u64,
+    /// Median publication-to-delivery latency (ms); `None` before a delivery.
+    pub latency_p50_ms: Option<f64>,
+    /// 99th percentile publication-to-delivery latency (ms).
+    pub latency_p99_ms: Option<f64>,
 }
 
 impl EdgeSummary {
@@ -214,6 +224,8 @@ impl EdgeSummary {
             lost_in_crash,
             missed: published.saturating_sub(received + overflow),
             held: consumer.held(input).saturating_sub(lost_in_crash),
+            latency_p50_ms: consumer.latency_quantile_ms(input, 0.5),
+            latency_p99_ms: consumer.latency_quantile_ms(input, 0.99),
         }
     }
 
