@@ -44,17 +44,10 @@ pub struct CloudDistances {
 }
 
 impl CloudDistances {
-    /// Both clouds must be non-empty.
+    /// Between any two clouds, with k-d trees; both must be non-empty.
     pub fn between(a: &[[f32; 3]], b: &[[f32; 3]]) -> CloudDistances {
         assert!(!a.is_empty() && !b.is_empty(), "clouds must not be empty");
-        let (mean_sq_ab, mean_ab) = directed(a, b);
-        let (mean_sq_ba, mean_ba) = directed(b, a);
-        CloudDistances {
-            mean_sq_ab,
-            mean_sq_ba,
-            mean_ab,
-            mean_ba,
-        }
+        Cloud::new(b.to_vec()).distances_from(a)
     }
 
     /// Chamfer distance (m²): the sum of the two mean squared distances.
@@ -68,14 +61,51 @@ impl CloudDistances {
     }
 }
 
-/// (mean squared, mean) distance from each point of `from` to its nearest point of `to`.
-fn directed(from: &[[f32; 3]], to: &[[f32; 3]]) -> (f64, f64) {
-    // Small leaves: back-projected clouds are dense surfaces, where a query's ball meets
-    // many leaves, and scanning short ones is cheaper (measured with callgrind: 8 < 32 < 64).
-    let tree: ImmutableKdTree<f32, u32, 3, 8> = ImmutableKdTree::new_from_slice(to);
+/// Small leaves: back-projected clouds are dense surfaces, where a query's ball meets many
+/// leaves, and scanning short ones is cheaper (measured with callgrind: 8 < 32 < 64).
+type Tree = ImmutableKdTree<f32, u32, 3, 8>;
+
+/// A cloud with its k-d tree: the ground truth's, built once per frame for every method
+/// scored against it.
+pub struct Cloud {
+    points: Vec<[f32; 3]>,
+    tree: Tree,
+}
+
+impl Cloud {
+    /// The cloud of `points`.
+    pub fn new(points: Vec<[f32; 3]>) -> Cloud {
+        let tree = Tree::new_from_slice(&points);
+        Cloud { points, tree }
+    }
+
+    /// Whether the cloud has no points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The distances between `other` (as `a`) and this cloud (as `b`); both non-empty.
+    pub fn distances_from(&self, other: &[[f32; 3]]) -> CloudDistances {
+        assert!(
+            !other.is_empty() && !self.is_empty(),
+            "clouds must not be empty"
+        );
+        let (mean_sq_ab, mean_ab) = directed(other, &self.tree);
+        let (mean_sq_ba, mean_ba) = directed(&self.points, &Tree::new_from_slice(other));
+        CloudDistances {
+            mean_sq_ab,
+            mean_sq_ba,
+            mean_ab,
+            mean_ba,
+        }
+    }
+}
+
+/// (mean squared, mean) distance from each point of `from` to its nearest point in `to`.
+fn directed(from: &[[f32; 3]], to: &Tree) -> (f64, f64) {
     let (mut sq, mut lin) = (0.0f64, 0.0f64);
     for p in from {
-        let d = tree.nearest_one::<SquaredEuclidean>(p).distance as f64;
+        let d = to.nearest_one::<SquaredEuclidean>(p).distance as f64;
         sq += d;
         lin += d.sqrt();
     }

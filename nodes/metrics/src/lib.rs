@@ -31,6 +31,9 @@ mod lpips_param;
 pub mod node;
 pub mod ssim;
 pub mod summary;
+mod truth;
+
+pub use truth::Truth;
 
 use gradeflow_eval::{Flag, FrameMetrics, Metric};
 
@@ -85,15 +88,22 @@ impl Default for MetricsConfig {
 pub fn evaluate(
     pred: &[f32],
     gt: &[f32],
-    [h, w]: [usize; 2],
+    shape: [usize; 2],
     k: Intrinsics,
     config: &MetricsConfig,
 ) -> FrameMetrics {
+    evaluate_against(pred, &Truth::new(gt, shape, k, config), config)
+}
+
+/// [`evaluate`] against a frame's ground truth prepared once for all its methods.
+pub fn evaluate_against(pred: &[f32], truth: &Truth, config: &MetricsConfig) -> FrameMetrics {
+    let [h, w] = truth.shape;
     assert_eq!(pred.len(), h * w, "prediction size");
-    assert_eq!(gt.len(), h * w, "ground truth size");
-    let mut m = FrameMetrics::default();
-    let valid: Vec<bool> = gt.iter().map(|g| g.is_finite() && *g > 0.0).collect();
-    m.valid_pixels = valid.iter().filter(|&&v| v).count();
+    let (gt, valid) = (truth.depth, &truth.valid);
+    let mut m = FrameMetrics {
+        valid_pixels: truth.valid_pixels,
+        ..FrameMetrics::default()
+    };
     if m.valid_pixels == 0 {
         m.flags.push(Flag::NoGroundTruth);
         return m;
@@ -104,7 +114,7 @@ pub fn evaluate(
         .collect();
     m.missing_pixels = pred
         .iter()
-        .zip(&valid)
+        .zip(valid)
         .filter(|(p, v)| **v && !p.is_finite())
         .count();
     if m.missing_pixels == m.valid_pixels {
@@ -123,7 +133,7 @@ pub fn evaluate(
     }
 
     let (mut abs, mut rel) = (0.0f64, 0.0f64);
-    for ((&p, &g), &v) in filled.iter().zip(gt).zip(&valid) {
+    for ((&p, &g), &v) in filled.iter().zip(gt).zip(valid) {
         if v {
             let e = (p as f64 - g as f64).abs();
             abs += e;
@@ -136,30 +146,29 @@ pub fn evaluate(
 
     // Normalised depths; pixels without ground truth read as far in both images, so they
     // agree there and only border the valid region.
-    let norm = |d: f32| (d / config.max_depth_m).clamp(0.0, 1.0) as f64;
     let pn: Vec<f64> = filled
         .iter()
-        .zip(&valid)
-        .map(|(&p, &v)| if v { norm(p) } else { 1.0 })
+        .zip(valid)
+        .map(|(&p, &v)| if v { truth::normalise(p, config) } else { 1.0 })
         .collect();
-    let gn: Vec<f64> = gt
-        .iter()
-        .zip(&valid)
-        .map(|(&g, &v)| if v { norm(g) } else { 1.0 })
-        .collect();
-    let ssim = ssim::masked_mean(&ssim::ssim_map(&pn, &gn, h, w), &valid, h, w);
+    let ssim = ssim::masked_mean(&ssim::ssim_map_against(&pn, &truth.ssim), valid, h, w);
     m.values.set(Metric::Ssim, ssim);
     m.values.set(
         Metric::GradientError,
-        gradient_error(&pn, &gn, &valid, h, w),
+        gradient_error(&pn, &truth.normalised, valid, h, w),
     );
 
-    let pred_cloud = cloud::back_project(&filled, &valid, [h, w], config.cloud_stride, k);
-    let gt_cloud = cloud::back_project(gt, &valid, [h, w], config.cloud_stride, k);
-    if pred_cloud.is_empty() {
+    let pred_cloud = cloud::back_project(
+        &filled,
+        valid,
+        [h, w],
+        config.cloud_stride,
+        truth.intrinsics,
+    );
+    if pred_cloud.is_empty() || truth.cloud.is_empty() {
         return m;
     }
-    let d = cloud::CloudDistances::between(&pred_cloud, &gt_cloud);
+    let d = truth.cloud.distances_from(&pred_cloud);
     m.values.set(Metric::Chamfer, Some(d.chamfer()));
     m.values.set(Metric::Mhd, Some(d.modified_hausdorff()));
     m

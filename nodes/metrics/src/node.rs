@@ -12,7 +12,7 @@
 
 use crate::lpips_param;
 use crate::summary::{GroupSummary, Summary};
-use crate::{Intrinsics, MetricsConfig, evaluate};
+use crate::{Intrinsics, MetricsConfig, Truth, evaluate_against};
 use gradeflow_core::graph::NodeSpec;
 use gradeflow_core::prelude::*;
 use gradeflow_eval::{Condition, FrameRecord, Group, Metric};
@@ -162,6 +162,7 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         let (ir, beta) = (smoke.first().copied(), smoke.get(1).copied());
         let condition = ir.map_or(Condition::Clear, |ir| Condition::from_ir(ir, clear_below));
         let gt = gt.as_slice::<f32>()?;
+        let truth = Truth::new(gt, [h, w], k, &config);
         let mut frame = BTreeMap::new();
         for method in &methods {
             let Some(pred) = set.try_get(method) else {
@@ -174,7 +175,7 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
                 )));
             }
             let pred = pred.as_slice::<f32>()?;
-            let mut m = evaluate(pred, gt, [h, w], k, &config);
+            let mut m = evaluate_against(pred, &truth, &config);
             if let Some(lp) = lpips.as_mut() {
                 m.values
                     .set(Metric::Lpips, lp.score(pred, gt, [h, w], &config)?);

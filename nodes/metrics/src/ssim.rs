@@ -52,21 +52,50 @@ fn blur(src: &[f64], h: usize, w: usize, k: &[f64]) -> Vec<f64> {
     out
 }
 
+/// The blurred moments of a reference image (the ground truth), computed once for every
+/// image compared with it.
+pub struct Reference {
+    h: usize,
+    w: usize,
+    image: Vec<f64>,
+    mean: Vec<f64>,
+    mean_sq: Vec<f64>,
+}
+
+impl Reference {
+    /// The reference `[h, w]` image `b`, values in [0, 1].
+    pub fn new(b: &[f64], h: usize, w: usize) -> Reference {
+        let k = kernel();
+        let sq: Vec<f64> = b.iter().map(|y| y * y).collect();
+        Reference {
+            h,
+            w,
+            mean: blur(b, h, w, &k),
+            mean_sq: blur(&sq, h, w, &k),
+            image: b.to_vec(),
+        }
+    }
+}
+
 /// The per-pixel SSIM map of two `[h, w]` images with values in [0, 1].
 pub fn ssim_map(a: &[f64], b: &[f64], h: usize, w: usize) -> Vec<f64> {
+    ssim_map_against(a, &Reference::new(b, h, w))
+}
+
+/// The per-pixel SSIM map of `a` against the reference `r` (of the same size).
+pub fn ssim_map_against(a: &[f64], r: &Reference) -> Vec<f64> {
+    let (h, w) = (r.h, r.w);
     let k = kernel();
-    let prod =
-        |f: fn(f64, f64) -> f64| -> Vec<f64> { a.iter().zip(b).map(|(&x, &y)| f(x, y)).collect() };
+    let xx: Vec<f64> = a.iter().map(|x| x * x).collect();
+    let xy: Vec<f64> = a.iter().zip(&r.image).map(|(x, y)| x * y).collect();
     let ux = blur(a, h, w, &k);
-    let uy = blur(b, h, w, &k);
-    let uxx = blur(&prod(|x, _| x * x), h, w, &k);
-    let uyy = blur(&prod(|_, y| y * y), h, w, &k);
-    let uxy = blur(&prod(|x, y| x * y), h, w, &k);
+    let uxx = blur(&xx, h, w, &k);
+    let uxy = blur(&xy, h, w, &k);
     (0..h * w)
         .map(|i| {
-            let (mx, my) = (ux[i], uy[i]);
+            let (mx, my) = (ux[i], r.mean[i]);
             let vx = uxx[i] - mx * mx;
-            let vy = uyy[i] - my * my;
+            let vy = r.mean_sq[i] - my * my;
             let vxy = uxy[i] - mx * my;
             ((2.0 * mx * my + C1) * (2.0 * vxy + C2)) / ((mx * mx + my * my + C1) * (vx + vy + C2))
         })

@@ -244,3 +244,62 @@ fn lpips_plumbing_matches_the_lpips_package_on_a_small_fixed_network() {
         "{err}"
     );
 }
+
+#[test]
+fn cloud_distances_of_back_projected_frames_match_brute_force() {
+    // CD and MHD as `evaluate` computes them, the ground truth's cloud shared across
+    // methods: near and far predictions, noise, holes and every cloud stride, against
+    // brute force.
+    let gt = scene();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let noisy: Vec<f32> = gt.iter().map(|g| g + rng.random_range(-0.3..0.3)).collect();
+    let far: Vec<f32> = gt.iter().map(|g| g + 4.0).collect();
+    let near: Vec<f32> = gt.iter().map(|g| g * 0.9).collect();
+    let holes: Vec<f32> = (0..H * W)
+        .map(|i| {
+            if (i / W).is_multiple_of(3) {
+                f32::NAN
+            } else {
+                gt[i] - 0.1
+            }
+        })
+        .collect();
+    let config = MetricsConfig {
+        cloud_stride: 1,
+        ..MetricsConfig::default()
+    };
+    for (name, pred) in [
+        ("noisy", noisy),
+        ("far", far),
+        ("near", near),
+        ("holes", holes),
+    ] {
+        for stride in [1, 2, 3] {
+            let config = MetricsConfig {
+                cloud_stride: stride,
+                ..config
+            };
+            let m = evaluate(&pred, &gt, [H, W], K, &config);
+            let valid: Vec<bool> = gt.iter().map(|g| g.is_finite() && *g > 0.0).collect();
+            let filled: Vec<f32> = pred
+                .iter()
+                .map(|&p| if p.is_finite() { p } else { config.max_depth_m })
+                .collect();
+            let a = gradeflow_metrics::cloud::back_project(&filled, &valid, [H, W], stride, K);
+            let b = gradeflow_metrics::cloud::back_project(&gt, &valid, [H, W], stride, K);
+            let (cd, mhd) = brute(&a, &b);
+            let got = |k: Metric| m.values.get(k).unwrap();
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-5 * y.max(1e-6);
+            assert!(
+                close(got(Metric::Chamfer), cd),
+                "{name} /{stride}: CD {} vs {cd}",
+                got(Metric::Chamfer)
+            );
+            assert!(
+                close(got(Metric::Mhd), mhd),
+                "{name} /{stride}: MHD {} vs {mhd}",
+                got(Metric::Mhd)
+            );
+        }
+    }
+}
