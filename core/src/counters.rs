@@ -327,8 +327,14 @@ mod tests {
         let mut bytes = std::fs::read(&path).unwrap();
         bytes[8..16].copy_from_slice(&1u64.to_ne_bytes());
         std::fs::write(&path, bytes).unwrap();
-        let err = Counters::open(&path, 1, 1).err().expect("refused").to_string();
-        assert!(err.contains("counters version 1") && err.contains("rebuild"), "{err}");
+        let err = Counters::open(&path, 1, 1)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(
+            err.contains("counters version 1") && err.contains("rebuild"),
+            "{err}"
+        );
     }
 
     #[test]
