@@ -3,7 +3,7 @@
 It relays its input to its output: by a loan filled in place (`mode = "loan"`) or by
 `publish` of a copy (`mode = "publish"`). Params let a test make it misbehave: raise an
 exception at a frame, or publish the wrong dtype or shape; `ticker` runs a second
-thread that counts while the node waits for frames. `report` names a JSON file it
+thread that counts while the node waits for frames, and `hoard` keeps every input view. `report` names a JSON file it
 writes at the end: frames seen, and for the first frame where the input array's data and
 the loaned output's data lie (the mapping of /proc/self/maps that holds them).
 """
@@ -24,6 +24,7 @@ contract = (
     .param(gf.Param.string("wrong", default="", one_of=["", "dtype", "shape"], help="publish the wrong dtype or shape"))
     .param(gf.Param.string("report", default="", help="write what the node saw here (JSON)"))
     .param(gf.Param.bool("ticker", default=False, help="count in a second thread while the node runs"))
+    .param(gf.Param.bool("hoard", default=False, help="keep every input view (a misuse, on purpose)"))
     .input(gf.Port("x"))
     .output(gf.Port("y", same_as="x"))
 )
@@ -43,7 +44,7 @@ def body(node):
     mode, fail_at, wrong = node.param("mode"), node.param("fail_at"), node.param("wrong")
     fail = fail_at >= 0 and node.epoch < node.param("fail_epochs")
     out = node.output("y")
-    seen, first = 0, None
+    seen, first, hoard = 0, None, []
     ticks, done = [0], threading.Event()
 
     def tick():
@@ -57,6 +58,8 @@ def body(node):
         ticker.start()
     for s in node.inputs():
         x = s["x"]
+        if node.param("hoard"):
+            hoard.append(x)
         if fail and s.frame_id >= fail_at:
             raise ValueError(f"relay was told to fail at frame {fail_at}")
         if wrong == "dtype":

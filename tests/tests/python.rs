@@ -241,6 +241,27 @@ fn publishing_the_wrong_dtype_or_shape_fails_the_node_naming_the_port() {
 }
 
 #[test]
+fn a_node_that_keeps_its_input_views_fails_saying_to_copy_them() {
+    let _serial = serial();
+    let s = Scratch::new("py-hoard");
+    let g = relay_graph(
+        &s,
+        "[64, 256]",
+        100.0,
+        "{ hoard = true }",
+        r#"{ policy = "never" }"#,
+    );
+    let mut run = start_run(&s, &g, &["--frames", "100"]);
+    let status = wait_for(&mut run, Duration::from_secs(60));
+    let text = log(&s);
+    assert!(!status.success(), "{text}");
+    assert!(
+        text.contains("keeps received tensors beyond their frame") && text.contains(".copy()"),
+        "{text}"
+    );
+}
+
+#[test]
 fn a_python_exception_fails_the_node_with_its_traceback_and_the_restart_policy_applies() {
     let _serial = serial();
     // The first incarnation raises at frame 20; its restart runs to the end.

@@ -109,9 +109,15 @@ pub fn from_body(py: Python<'_>, err: PyErr) -> Option<Error> {
     .into_iter()
     .find(|(class, _)| err.get_type(py).is_subclass(class).unwrap_or(false))
     .map_or(ErrorKind::Node, |(_, kind)| kind);
-    let summary = match kind {
-        ErrorKind::Node => format!("Python exception in the node's body: {err}"),
-        _ => err.value(py).to_string(),
+    // An SDK error says what it is; any other exception is named as the user's.
+    let from_sdk = err
+        .get_type(py)
+        .is_subclass(&py.get_type::<GradeflowError>())
+        .unwrap_or(false);
+    let summary = if from_sdk {
+        err.value(py).to_string()
+    } else {
+        format!("Python exception in the node's body: {err}")
     };
     let mut text = summary;
     if let Some(tb) = traceback(py, &err) {

@@ -3,7 +3,7 @@
 //! connection is open, and acknowledging its end-of-stream.
 
 use super::stop::latch_stop;
-use crate::error::{Context, ErrorKind, Result};
+use crate::error::{Context, Error, ErrorKind, Result};
 use crate::graph::{Graph, InputTable, Overflow, WakeMode};
 use crate::tensor::TensorHeader;
 use crate::transport::{self, ConsumerPort, EdgeConfig, Ipc, TensorSubscriber};
@@ -117,11 +117,22 @@ impl SharedInputs {
     /// The next sample input `port` holds, if any.
     pub(super) fn receive(&self, port: usize) -> Result<Option<Sample<Ipc, [u8], TensorHeader>>> {
         let s = &self.subscriptions[port];
-        s.subscriber
-            .receive()
-            .with_context(ErrorKind::Transport, || {
+        match s.subscriber.receive() {
+            // The queue holds samples, but the node still holds every one it may borrow:
+            // its own code keeps tensors beyond their frame, which no restart mends.
+            Err(iceoryx2::port::ReceiveError::ExceedsMaxBorrows) => Err(Error::new(
+                ErrorKind::Node,
+                format!(
+                    "input {:?}: the node holds every sample it may borrow, so it keeps \
+                     received tensors beyond their frame; copy what it keeps (in Python: \
+                     s[{:?}].copy())",
+                    s.name, s.name
+                ),
+            )),
+            received => received.with_context(ErrorKind::Transport, || {
                 format!("input {:?}: receive failed", s.name)
-            })
+            }),
+        }
     }
 
     /// Tell input `port`'s producer that its end-of-stream arrived.
