@@ -60,6 +60,35 @@ pub fn python() -> PathBuf {
     path
 }
 
+/// A count of a run summary or a report, panicking when it is not a non-negative integer.
+pub fn count(v: &serde_json::Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
+}
+
+/// One edge `e` of a run summary balances: every frame published was received or is
+/// accounted for by reason, and every frame received was settled, lost in a crash or is
+/// still held. `context` starts the failure message.
+pub fn assert_edge_balances(e: &serde_json::Value, context: &str) {
+    let n = |k: &str| {
+        e[k].as_u64()
+            .unwrap_or_else(|| panic!("{context}: {k} in {e}"))
+    };
+    let settled: u64 = ["delivered", "stale", "unmatched", "expired", "malformed"]
+        .iter()
+        .map(|k| n(k))
+        .sum();
+    assert_eq!(
+        n("received"),
+        settled + n("lost_in_crash") + n("held"),
+        "{context}: {e}"
+    );
+    assert_eq!(
+        n("published"),
+        n("received") + n("overflow") + n("missed"),
+        "{context}: {e}"
+    );
+}
+
 /// A free TCP port on loopback, for a server a test starts.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

@@ -199,21 +199,8 @@ fn every_node_survives_a_sigkill_and_every_edge_balances() {
     let edges = summary["edges"].as_array().expect("edges");
     assert_eq!(edges.len(), 15, "every edge of the graph: {summary}");
     for e in edges {
+        assert_edge_balances(e, &format!("seed {seed}"));
         let n = |k: &str| e[k].as_u64().unwrap_or_else(|| panic!("{k} in {e}"));
-        let settled = ["delivered", "stale", "unmatched", "expired", "malformed"]
-            .iter()
-            .map(|k| n(k))
-            .sum::<u64>();
-        assert_eq!(
-            n("received"),
-            settled + n("lost_in_crash") + n("held"),
-            "seed {seed}: {e}"
-        );
-        assert_eq!(
-            n("published"),
-            n("received") + n("overflow") + n("missed"),
-            "{e}"
-        );
         assert_eq!(n("held"), 0, "drained at the end: {e}");
         assert!(
             n("missed") + n("lost_in_crash") <= 60,

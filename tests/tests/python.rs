@@ -9,10 +9,6 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn u(v: &serde_json::Value) -> u64 {
-    v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
-}
-
 /// `text` as the scratch graph, with `{python}` the interpreter and `{py}` the test nodes'
 /// directory (tests/python).
 fn graph(s: &Scratch, text: &str) -> PathBuf {
@@ -63,25 +59,10 @@ inputs = {{ x = "relay/y" }}
     )
 }
 
-/// Every edge of the run summary balances: each frame published was received or is
-/// accounted for by reason, and each frame received was settled.
+/// Every edge of the run summary balances.
 fn assert_balanced(summary: &serde_json::Value) {
     for e in summary["edges"].as_array().expect("edges") {
-        let n = |k: &str| u(&e[k]);
-        let settled: u64 = ["delivered", "stale", "unmatched", "expired", "malformed"]
-            .iter()
-            .map(|k| n(k))
-            .sum();
-        assert_eq!(
-            n("received"),
-            settled + n("lost_in_crash") + n("held"),
-            "{e}"
-        );
-        assert_eq!(
-            n("published"),
-            n("received") + n("overflow") + n("missed"),
-            "{e}"
-        );
+        assert_edge_balances(e, "edge");
     }
 }
 
@@ -136,22 +117,25 @@ inputs = { x = { from = "copy/y", queue = 2 } }
     assert!(status.success(), "run failed: {}", log(&s));
     let report = s.json("report.json");
     let x = &report["inputs"]["x"];
-    assert_eq!(u(&x["frames"]), 1000, "{report}\n{}", log(&s));
-    assert_eq!((u(&x["first_frame"]), u(&x["last_frame"])), (0, 999));
+    assert_eq!(count(&x["frames"]), 1000, "{report}\n{}", log(&s));
+    assert_eq!(
+        (count(&x["first_frame"]), count(&x["last_frame"])),
+        (0, 999)
+    );
     // Verified against the synth's pattern: the payload crossed both Python nodes intact.
     assert_eq!(
-        u(&x["gaps"]) + u(&x["repeats"]) + u(&x["corrupt"]),
+        count(&x["gaps"]) + count(&x["repeats"]) + count(&x["corrupt"]),
         0,
         "{report}"
     );
-    assert_eq!(u(&s.json("loan.json")["frames"]), 1000);
+    assert_eq!(count(&s.json("loan.json")["frames"]), 1000);
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
     assert_balanced(&summary);
     let edges = summary["edges"].as_array().expect("edges");
     assert_eq!(edges.len(), 3, "{summary}");
     for e in edges {
-        assert_eq!(u(&e["delivered"]), 1000, "{e}");
+        assert_eq!(count(&e["delivered"]), 1000, "{e}");
     }
 }
 
@@ -172,7 +156,7 @@ fn a_python_node_reads_and_writes_16_mib_tensors_in_shared_memory_without_a_copy
     assert!(status.success(), "run failed: {}", log(&s));
     let relay = s.json("relay.json");
     let first = &relay["first"];
-    assert_eq!(u(&first["bytes"]), 16 << 20, "{relay}");
+    assert_eq!(count(&first["bytes"]), 16 << 20, "{relay}");
     // The numpy arrays' data lie in iceoryx2's shared-memory segments: the input is the
     // producer's sample itself, the output the sample the consumer reads.
     for side in ["input", "output"] {
@@ -194,8 +178,8 @@ fn a_python_node_reads_and_writes_16_mib_tensors_in_shared_memory_without_a_copy
         "a view, not a copy: {relay}"
     );
     let report = s.json("report.json");
-    assert_eq!(u(&report["inputs"]["x"]["frames"]), 10, "{report}");
-    assert_eq!(u(&report["inputs"]["x"]["corrupt"]), 0, "{report}");
+    assert_eq!(count(&report["inputs"]["x"]["frames"]), 10, "{report}");
+    assert_eq!(count(&report["inputs"]["x"]["corrupt"]), 0, "{report}");
 }
 
 #[test]
@@ -229,7 +213,7 @@ fn publishing_the_wrong_dtype_or_shape_fails_the_node_naming_the_port() {
         // A contract error is a configuration error: the node is not restarted into it.
         let summary = s.json("summary.json");
         assert_eq!(
-            u(&summary["nodes"]["relay"]["restarts"]),
+            count(&summary["nodes"]["relay"]["restarts"]),
             0,
             "{wrong}: {summary}"
         );
@@ -291,11 +275,19 @@ fn a_python_exception_fails_the_node_with_its_traceback_and_the_restart_policy_a
         "the traceback names the function: {text}"
     );
     let summary = s.json("summary.json");
-    assert_eq!(u(&summary["nodes"]["relay"]["restarts"]), 1, "{summary}");
-    assert_eq!(u(&s.json("relay.json")["epoch"]), 1, "the restart finished");
+    assert_eq!(
+        count(&summary["nodes"]["relay"]["restarts"]),
+        1,
+        "{summary}"
+    );
+    assert_eq!(
+        count(&s.json("relay.json")["epoch"]),
+        1,
+        "the restart finished"
+    );
     assert_balanced(&summary);
     let report = s.json("report.json");
-    assert_eq!(u(&report["inputs"]["x"]["last_frame"]), 99, "{report}");
+    assert_eq!(count(&report["inputs"]["x"]["last_frame"]), 99, "{report}");
 
     // Every incarnation raises: the budget runs out, the graph fails naming the node, and
     // the traceback is shown once, not once per restart.
@@ -317,7 +309,11 @@ fn a_python_exception_fails_the_node_with_its_traceback_and_the_restart_policy_a
         "{text}"
     );
     let summary = s.json("summary.json");
-    assert_eq!(u(&summary["nodes"]["relay"]["restarts"]), 2, "{summary}");
+    assert_eq!(
+        count(&summary["nodes"]["relay"]["restarts"]),
+        2,
+        "{summary}"
+    );
     let outcome = summary["outcome"].as_str().unwrap_or("");
     assert!(
         outcome.contains("relay") && outcome.contains("ValueError"),
@@ -372,7 +368,7 @@ fn sigint_stops_a_graph_with_python_nodes() {
         summary["outcome"], "stopped: interrupted by signal",
         "{summary}"
     );
-    assert!(u(&summary["nodes"]["relay"]["frames"]) > 0, "{summary}");
+    assert!(count(&summary["nodes"]["relay"]["frames"]) > 0, "{summary}");
     assert!(
         !std::path::Path::new(&format!("/proc/{relay}")).exists(),
         "the Python node exited"
@@ -411,12 +407,15 @@ inputs = { x = "count/count" }
     assert!(status.success(), "{}", log(&s));
     let report = s.json("report.json");
     let x = &report["inputs"]["x"];
-    assert_eq!(u(&x["frames"]), 200, "{report}");
-    assert_eq!((u(&x["first_frame"]), u(&x["last_frame"])), (0, 199));
-    assert_eq!(u(&x["gaps"]), 0, "{report}");
+    assert_eq!(count(&x["frames"]), 200, "{report}");
+    assert_eq!(
+        (count(&x["first_frame"]), count(&x["last_frame"])),
+        (0, 199)
+    );
+    assert_eq!(count(&x["gaps"]), 0, "{report}");
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
-    assert_eq!(u(&summary["edges"][0]["delivered"]), 200, "{summary}");
+    assert_eq!(count(&summary["edges"][0]["delivered"]), 200, "{summary}");
 }
 
 #[test]

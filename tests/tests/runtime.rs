@@ -9,10 +9,6 @@ fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
     &summary["nodes"][id]
 }
 
-fn u(v: &serde_json::Value) -> u64 {
-    v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
-}
-
 #[test]
 fn the_run_summary_breaks_latency_down_by_edge() {
     let _serial = serial();
@@ -119,23 +115,30 @@ inputs = { x = { from = "b/out", queue = 2 } }
     let report = s.json("report.json");
     let x = &report["inputs"]["x"];
     assert_eq!(
-        u(&x["frames"]),
+        count(&x["frames"]),
         1000,
         "{report}\n{}\n{}",
         s.json("summary.json"),
         log(&s)
     );
-    assert_eq!((u(&x["first_frame"]), u(&x["last_frame"])), (0, 999));
     assert_eq!(
-        u(&x["gaps"]) + u(&x["repeats"]) + u(&x["corrupt"]),
+        (count(&x["first_frame"]), count(&x["last_frame"])),
+        (0, 999)
+    );
+    assert_eq!(
+        count(&x["gaps"]) + count(&x["repeats"]) + count(&x["corrupt"]),
         0,
         "{report}"
     );
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed");
     for id in ["src", "a", "b", "sink"] {
-        assert_eq!(u(&node(&summary, id)["frames"]), 1000, "{id}: {summary}");
-        assert_eq!(u(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
+        assert_eq!(
+            count(&node(&summary, id)["frames"]),
+            1000,
+            "{id}: {summary}"
+        );
+        assert_eq!(count(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
     }
     // The slow middle node back-pressured the source instead of losing frames.
     assert!(node(&summary, "sink")["latency_p50_ms"].as_f64().unwrap() > 0.0);
@@ -173,12 +176,12 @@ inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
     let summary = s.json("summary.json");
     let src = node(&summary, "src");
     let slow = node(&summary, "slow");
-    assert_eq!(u(&src["frames"]), 400);
+    assert_eq!(count(&src["frames"]), 400);
     // 400 frames at 200 Hz take 2 s when nothing stalls the source.
     let hz = src["hz"].as_f64().unwrap();
     assert!(hz > 170.0, "source stalled: {hz} Hz\n{summary}");
-    let got = u(&slow["frames"]);
-    let dropped = u(&slow["dropped"]);
+    let got = count(&slow["frames"]);
+    let dropped = count(&slow["dropped"]);
     assert!(
         got < 200,
         "the slow consumer cannot have taken {got} frames"
@@ -187,7 +190,7 @@ inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
     // Every frame is accounted for: received or counted as dropped.
     assert_eq!(got + dropped, 400, "{summary}");
     let report = s.json("report.json");
-    assert_eq!(u(&report["inputs"]["x"]["corrupt"]), 0);
+    assert_eq!(count(&report["inputs"]["x"]["corrupt"]), 0);
 }
 
 #[test]
@@ -228,11 +231,11 @@ inputs = { x = { from = "src/tensor", queue = 1, overflow = "latest" } }
     let hz = node(&summary, "src")["hz"].as_f64().unwrap();
     assert!(hz > 170.0, "source stalled: {hz} Hz\n{summary}");
     let fast = s.json("fast.json");
-    assert_eq!(u(&fast["inputs"]["x"]["frames"]), 400, "{fast}");
-    assert_eq!(u(&fast["inputs"]["x"]["gaps"]), 0);
-    assert_eq!(u(&node(&summary, "fast")["dropped"]), 0);
+    assert_eq!(count(&fast["inputs"]["x"]["frames"]), 400, "{fast}");
+    assert_eq!(count(&fast["inputs"]["x"]["gaps"]), 0);
+    assert_eq!(count(&node(&summary, "fast")["dropped"]), 0);
     let slow = node(&summary, "slow");
-    let (got, dropped) = (u(&slow["frames"]), u(&slow["dropped"]));
+    let (got, dropped) = (count(&slow["frames"]), count(&slow["dropped"]));
     assert!(got < 200 && dropped > 0, "{summary}");
     assert_eq!(
         got + dropped,
@@ -328,8 +331,8 @@ inputs = { x = { from = "pass/out", overflow = "latest" } }
     let status = wait_for(&mut run, Duration::from_secs(20));
     assert!(status.success(), "run failed: {}", log(&s));
     let summary = s.json("summary.json");
-    assert_eq!(u(&node(&summary, "pass")["restarts"]), 1, "{summary}");
-    assert_eq!(u(&node(&summary, "src")["restarts"]), 0);
+    assert_eq!(count(&node(&summary, "pass")["restarts"]), 1, "{summary}");
+    assert_eq!(count(&node(&summary, "src")["restarts"]), 0);
     assert!(log(&s).contains("restarting pass"), "{}", log(&s));
 }
 
@@ -374,7 +377,7 @@ inputs = { x = "src/tensor" }
         );
         let summary = s.json("summary.json");
         assert_eq!(summary["outcome"], "stopped: interrupted by signal");
-        assert!(u(&node(&summary, "sink")["frames"]) > 0, "{summary}");
+        assert!(count(&node(&summary, "sink")["frames"]) > 0, "{summary}");
         assert_eq!(
             leftover_nodes(&s.name),
             0,
@@ -469,12 +472,12 @@ align = { timeout_ms = 500 }
     let report = s.json("report.json");
     for input in ["u", "v"] {
         let r = &report["inputs"][input];
-        assert_eq!(u(&r["frames"]), 300, "{report}");
-        assert_eq!(u(&r["gaps"]) + u(&r["corrupt"]), 0, "{report}");
+        assert_eq!(count(&r["frames"]), 300, "{report}");
+        assert_eq!(count(&r["gaps"]) + count(&r["corrupt"]), 0, "{report}");
     }
     let summary = s.json("summary.json");
-    assert_eq!(u(&node(&summary, "sink")["frames"]), 300);
-    assert_eq!(u(&node(&summary, "sink")["dropped"]), 0);
+    assert_eq!(count(&node(&summary, "sink")["frames"]), 300);
+    assert_eq!(count(&node(&summary, "sink")["dropped"]), 0);
 }
 
 #[test]
@@ -595,8 +598,8 @@ inputs = { x = "src/tensor" }
         "sink must end at end-of-stream"
     );
     let report = s.json("report.json");
-    assert_eq!(u(&report["inputs"]["x"]["frames"]), 200, "{report}");
-    assert_eq!(u(&report["inputs"]["x"]["corrupt"]), 0);
+    assert_eq!(count(&report["inputs"]["x"]["frames"]), 200, "{report}");
+    assert_eq!(count(&report["inputs"]["x"]["corrupt"]), 0);
 }
 
 #[test]
@@ -663,8 +666,8 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
         "diffusion",
         "metrics",
     ] {
-        assert_eq!(u(&node(&summary, id)["frames"]), 20, "{id}: {summary}");
-        assert_eq!(u(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
+        assert_eq!(count(&node(&summary, id)["frames"]), 20, "{id}: {summary}");
+        assert_eq!(count(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
     }
     let metrics = s.json("metrics.json");
     for method in ["cfar", "radar_depth", "grade"] {
@@ -755,7 +758,7 @@ fn the_restart_budget_counts_within_its_window_not_over_the_lifetime() {
     assert!(status.success(), "{text}");
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "stopped: duration reached", "{summary}");
-    let restarts = u(&node(&summary, "crashy")["restarts"]);
+    let restarts = count(&node(&summary, "crashy")["restarts"]);
     assert!(
         restarts > 3,
         "more restarts than the budget, spread out: {restarts}\n{text}"

@@ -11,7 +11,7 @@ use gradeflow_core::node::{Loan, Output};
 use numpy::{PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
-use pyo3::types::{PyWeakrefMethods, PyWeakrefReference};
+use pyo3::types::{IntoPyDict, PyWeakrefMethods, PyWeakrefReference};
 
 /// One of the node's outputs.
 #[pyclass(name = "Output", module = "gradeflow", unsendable)]
@@ -154,14 +154,11 @@ impl PyLoan {
     }
 }
 
-use pyo3::types::IntoPyDict;
-
 #[pymethods]
 impl PyLoan {
     /// A writable view of the sample (no copy).
     #[getter]
     fn array<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyUntypedArray>> {
-        let py = slf.py();
         let (ptr, len, dtype, shape) = {
             let mut this = slf.borrow_mut();
             let dtype = this.output.spec().dtype;
@@ -188,7 +185,6 @@ impl PyLoan {
         };
         let weak = PyWeakrefReference::new(&view)?.unbind();
         slf.borrow_mut().views.push(weak);
-        let _ = py;
         Ok(view)
     }
 

@@ -3,7 +3,6 @@
 
 use super::{Graph, NodeSpec};
 use crate::contract::{Contract, Validation};
-use std::ffi::OsString;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -89,10 +88,11 @@ pub fn default_python() -> Result<PathBuf, String> {
             return Ok(p);
         }
     }
-    on_path(OsString::from("python3").as_ref()).ok_or_else(|| "no python3 on PATH".to_string())
+    on_path("python3").ok_or_else(|| "no python3 on PATH".to_string())
 }
 
-fn on_path(name: &std::ffi::OsStr) -> Option<PathBuf> {
+/// The executable `name` in the first directory of `PATH` that has one.
+pub fn on_path(name: &str) -> Option<PathBuf> {
     let path = std::env::var_os("PATH")?;
     std::env::split_paths(&path)
         .map(|d| d.join(name))
@@ -113,13 +113,11 @@ pub fn resolve_exec(graph: &Graph, exec: &str) -> Result<PathBuf, String> {
             ))
         };
     }
-    let mut dirs = bin_dirs();
-    if let Some(path) = std::env::var_os("PATH") {
-        dirs.extend(std::env::split_paths(&path));
-    }
-    dirs.iter()
+    bin_dirs()
+        .iter()
         .map(|d| d.join(exec))
         .find(|p| is_executable(p))
+        .or_else(|| on_path(exec))
         .ok_or_else(|| {
             format!(
                 "executable {exec:?} not found next to this binary or on PATH \

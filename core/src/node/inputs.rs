@@ -234,7 +234,7 @@ impl Inputs {
         }
         if self.sink {
             // A sink's latency is acquisition to receipt.
-            let latency = (meta.acq_time_ns > 0).then(|| now_ns().saturating_sub(meta.acq_time_ns));
+            let latency = (meta.acq_time_ns > 0).then(|| now.saturating_sub(meta.acq_time_ns));
             self.accounting.record_frame(latency);
         }
         InputSet {

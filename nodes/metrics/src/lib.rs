@@ -155,7 +155,7 @@ pub fn evaluate_against(pred: &[f32], truth: &Truth, config: &MetricsConfig) -> 
     m.values.set(Metric::Ssim, ssim);
     m.values.set(
         Metric::GradientError,
-        gradient_error(&pn, &truth.normalised, valid, h, w),
+        gradient_error(&pn, truth.ssim.image(), valid, h, w),
     );
 
     let pred_cloud = cloud::back_project(

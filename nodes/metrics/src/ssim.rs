@@ -63,23 +63,28 @@ pub struct Reference {
 }
 
 impl Reference {
-    /// The reference `[h, w]` image `b`, values in [0, 1].
-    pub fn new(b: &[f64], h: usize, w: usize) -> Reference {
+    /// The reference `[h, w]` image `image`, values in [0, 1].
+    pub fn new(image: Vec<f64>, h: usize, w: usize) -> Reference {
         let k = kernel();
-        let sq: Vec<f64> = b.iter().map(|y| y * y).collect();
+        let sq: Vec<f64> = image.iter().map(|y| y * y).collect();
         Reference {
             h,
             w,
-            mean: blur(b, h, w, &k),
+            mean: blur(&image, h, w, &k),
             mean_sq: blur(&sq, h, w, &k),
-            image: b.to_vec(),
+            image,
         }
+    }
+
+    /// The reference image itself.
+    pub fn image(&self) -> &[f64] {
+        &self.image
     }
 }
 
 /// The per-pixel SSIM map of two `[h, w]` images with values in [0, 1].
 pub fn ssim_map(a: &[f64], b: &[f64], h: usize, w: usize) -> Vec<f64> {
-    ssim_map_against(a, &Reference::new(b, h, w))
+    ssim_map_against(a, &Reference::new(b.to_vec(), h, w))
 }
 
 /// The per-pixel SSIM map of `a` against the reference `r` (of the same size).

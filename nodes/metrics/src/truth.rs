@@ -15,8 +15,8 @@ pub struct Truth<'a> {
     /// The pixels with ground truth.
     pub(crate) valid: Vec<bool>,
     pub(crate) valid_pixels: usize,
-    /// Depth normalised to [0, 1] by the metric range; 1 (far) where there is none.
-    pub(crate) normalised: Vec<f64>,
+    /// SSIM's reference: the depth normalised to [0, 1] by the metric range (1, far, where
+    /// there is none), with its blurred moments.
     pub(crate) ssim: Reference,
     pub(crate) cloud: Cloud,
 }
@@ -38,7 +38,7 @@ impl<'a> Truth<'a> {
             .map(|(&g, &v)| if v { normalise(g, config) } else { 1.0 })
             .collect();
         Truth {
-            ssim: Reference::new(&normalised, h, w),
+            ssim: Reference::new(normalised, h, w),
             cloud: Cloud::new(cloud::back_project(
                 depth,
                 &valid,
@@ -51,7 +51,6 @@ impl<'a> Truth<'a> {
             intrinsics: k,
             valid,
             valid_pixels,
-            normalised,
         }
     }
 }

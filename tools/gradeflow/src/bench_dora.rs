@@ -24,13 +24,7 @@ impl Dora {
     pub fn find(cli: Option<&Path>, dir: &Path) -> Result<Dora> {
         let cli = match cli {
             Some(c) => c.to_path_buf(),
-            None => std::env::var_os("PATH")
-                .and_then(|p| {
-                    std::env::split_paths(&p)
-                        .map(|d| d.join("dora"))
-                        .find(|p| p.is_file())
-                })
-                .context(INSTALL)?,
+            None => gradeflow_core::graph::exec::on_path("dora").context(INSTALL)?,
         };
         let python = cli.with_file_name("python");
         if !python.is_file() {
