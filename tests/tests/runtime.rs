@@ -642,11 +642,26 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     assert!(text.contains("name = \"default\""));
     let text = text
         .replace("name = \"default\"", "name = \"{name}\"")
-        .replace("\"models/", &format!("\"{}/models/", root.display()))
-        .replace(
-            "exec = \"gradeflow-metrics\"",
-            "exec = \"gradeflow-metrics\"\nparams = { report = \"{dir}/metrics.json\" }",
-        );
+        .replace("\"models/", &format!("\"{}/models/", root.display()));
+    // The metrics node writes its report here; it scores the frames its params say.
+    let mut doc: toml::Table = text.parse().unwrap();
+    let metrics_params = doc["node"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .find(|n| n["id"].as_str() == Some("metrics"))
+        .unwrap()
+        .as_table_mut()
+        .unwrap()
+        .entry("params")
+        .or_insert_with(|| toml::Table::new().into())
+        .as_table_mut()
+        .unwrap();
+    let score_every = metrics_params
+        .get("score_every")
+        .map_or(1, |v| v.as_integer().unwrap() as u64);
+    metrics_params.insert("report".into(), "{dir}/metrics.json".into());
+    let text = toml::to_string(&doc).unwrap();
     let graph = s.graph(&text);
     let mut run = start_run(&s, &graph, &["--frames", "20"]);
     assert!(
@@ -656,6 +671,7 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     );
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
+    let scored = (0..20).filter(|f| f % score_every == 0).count() as u64;
     for id in [
         "radar",
         "camera",
@@ -666,13 +682,29 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
         "diffusion",
         "metrics",
     ] {
-        assert_eq!(count(&node(&summary, id)["frames"]), 20, "{id}: {summary}");
+        // metrics publishes a document per scored frame.
+        let frames = if id == "metrics" { scored } else { 20 };
+        assert_eq!(
+            count(&node(&summary, id)["frames"]),
+            frames,
+            "{id}: {summary}"
+        );
         assert_eq!(count(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
     }
+    // The graph's CPU per frame is every node's CPU over the sources' frames.
+    assert_eq!(summary["source_frames"], 20, "{summary}");
+    let nodes_cpu: f64 = summary["nodes"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n["cpu_ms"].as_f64().unwrap())
+        .sum();
+    let per_frame = summary["cpu_ms_per_frame"].as_f64().unwrap();
+    assert!(nodes_cpu > 0.0 && (per_frame * 20.0 - nodes_cpu).abs() < 1e-6 * nodes_cpu);
     let metrics = s.json("metrics.json");
     for method in ["cfar", "radar_depth", "grade"] {
         let all = &metrics[method]["all"];
-        assert_eq!(all["frames"], 20, "{method}: {metrics}");
+        assert_eq!(all["frames"], scored, "{method}: {metrics}");
         let mae = all["metrics"]["MAE"]["median"].as_f64().unwrap();
         assert!(mae.is_finite() && mae > 0.0, "{method}: {metrics}");
         assert!(

@@ -253,6 +253,13 @@ pub struct Summary {
     pub outcome: String,
     /// Wall-clock length of the run, seconds.
     pub duration_s: f64,
+    /// Frames the sources produced (the most of any node without inputs).
+    pub source_frames: u64,
+    /// CPU time of every node's processes together, ms.
+    pub cpu_ms: f64,
+    /// The graph's CPU per source frame, ms: what a frame costs the machine, whichever
+    /// node spends it (a node that handles only some frames counts at its share).
+    pub cpu_ms_per_frame: f64,
     /// Per node id.
     pub nodes: BTreeMap<String, NodeSummary>,
     /// Every edge between two nodes of this host.
@@ -271,6 +278,9 @@ impl Summary {
                 Outcome::Failed { node, reason } => format!("failed: node {node:?}: {reason}"),
             },
             duration_s: duration.as_secs_f64(),
+            source_frames: 0,
+            cpu_ms: 0.0,
+            cpu_ms_per_frame: 0.0,
             nodes: BTreeMap::new(),
             edges: Vec::new(),
         }
@@ -285,6 +295,17 @@ impl Supervisor<'_> {
                 p.id.clone(),
                 NodeSummary::new(&p.carried, &p.stats, p.restarts),
             );
+        }
+        s.source_frames = s
+            .nodes
+            .iter()
+            .filter(|(id, _)| self.graph.node(id).is_some_and(|n| n.inputs.is_empty()))
+            .map(|(_, n)| n.frames)
+            .max()
+            .unwrap_or(0);
+        s.cpu_ms = s.nodes.values().map(|n| n.cpu_ms).sum();
+        if s.source_frames > 0 {
+            s.cpu_ms_per_frame = s.cpu_ms / s.source_frames as f64;
         }
         s.edges = self.edges();
         s

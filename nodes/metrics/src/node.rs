@@ -4,7 +4,8 @@
 //!
 //! Inputs: `depth` (ground truth), `intrinsics`, optional `smoke` (the IR reading sets the
 //! condition), and any number of predictions — every other input, named after the method.
-//! Output `metrics`: one JSON document per frame (UTF-8 bytes): the frame's metrics per
+//! With `score_every = n` only frames whose id is a multiple of n are scored and published.
+//! Output `metrics`: one JSON document per scored frame (UTF-8 bytes): the frame's metrics per
 //! method, its condition, and the running medians of its condition.
 //!
 //! The node is its [`contract`], its validation hook [`validate`] (what `gradeflow check`
@@ -39,6 +40,10 @@ pub struct MetricsParams {
     /// SSIM/GE normalise by [0, max]; a missing prediction pixel counts as max
     #[param(above = 0.0, default = 11.18)]
     pub max_depth_m: f32,
+    /// score the frames whose id is a multiple of n; the others are received, counted and
+    /// left unscored (1: every frame, as an evaluation needs)
+    #[param(min = 1.0, default = 1)]
+    pub score_every: u64,
     /// CD and MHD back-project every n-th row and column
     #[param(min = 1.0, default = 2)]
     pub cloud_stride: usize,
@@ -119,6 +124,8 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         cloud_stride: p.cloud_stride,
     };
     let clear_below = p.clear_below_ir;
+    let score_every = p.score_every;
+    let mut unscored = 0u64;
     let (report_path, frames_path) = (p.report, p.frames);
     let mut frames_out = if frames_path.is_empty() {
         None
@@ -143,6 +150,11 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
     let mut inputs = ctx.inputs()?;
     let mut last_log = Instant::now();
     while let Some(set) = inputs.recv()? {
+        // A live graph scores a sample of frames: the metrics cost most of its CPU.
+        if set.frame_id() % score_every != 0 {
+            unscored += 1;
+            continue;
+        }
         let gt = set.get("depth")?;
         let &[h, w] = gt.shape() else {
             return Err(Error::Port(format!(
@@ -232,6 +244,9 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         }
     }
     log_medians(&summaries);
+    if unscored > 0 {
+        tracing::info!("{unscored} frames left unscored (score_every = {score_every})");
+    }
     if !report_path.is_empty() {
         write_report(&report_path, &summaries)?;
     }

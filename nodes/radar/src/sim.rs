@@ -8,8 +8,9 @@
 //! DCA1000's int16 I/Q.
 //!
 //! Synthesis is a sum of rank-one terms. Scatterers are grouped by Doppler (on a grid four
-//! times finer than a Doppler bin), each group's (TX, RX, sample) pattern is accumulated,
-//! and one complex matrix product (faer) spreads the groups over the chirps.
+//! times finer than a Doppler bin); each group's (TX, RX, sample) pattern is one complex
+//! matrix product (faer) of its scatterers' antenna phasors and tones, and one more spreads
+//! the groups over the chirps.
 
 use crate::config::{C, FmcwConfig, element_phase};
 use faer::{Accum, MatMut, MatRef, Par, c32};
@@ -170,6 +171,9 @@ pub fn scatterers(scene: &Snapshot, cfg: &FmcwConfig, p: &SimParams) -> Vec<Scat
     out
 }
 
+/// Samples of a scatterer's tone computed side by side (see [`Synthesizer::synthesize`]).
+const TONE_LANES: usize = 8;
+
 /// Synthesises one raw frame, `[chirps, tx, rx, samples]` complex, quantised to int16
 /// values as the DCA1000 delivers them. `seed` fixes the thermal noise.
 pub struct Synthesizer {
@@ -210,72 +214,102 @@ impl Synthesizer {
         assert_eq!(out.len(), loops * row, "output buffer must hold one frame");
         let lambda = cfg.wavelength();
         let slot = cfg.slot_s();
+        let channels = ntx * nrx;
+        // Phase per TX slot from radial motion; per loop it is `ntx` slots.
+        let per_slot = |s: &Scatterer| TAU * 2.0 * s.radial_velocity * slot / lambda;
         // Doppler groups: phase advance per loop quantised to 1/oversample of a bin.
         let n_groups = loops * self.oversample;
         let step = TAU / n_groups as f64;
-        let mut groups: Vec<Option<Vec<c32>>> = vec![None; n_groups];
-        let mut tone = vec![c32::new(0.0, 0.0); ns];
-        for s in scatterers {
-            if s.amplitude <= 0.0 || s.range <= 0.0 {
-                continue;
-            }
-            // Phase per TX slot from radial motion; per loop it is `ntx` slots.
-            let per_slot = TAU * 2.0 * s.radial_velocity * slot / lambda;
-            let per_loop = per_slot * ntx as f64;
-            let g = (per_loop / step).round().rem_euclid(n_groups as f64) as usize;
-            let acc = groups[g].get_or_insert_with(|| vec![c32::new(0.0, 0.0); row]);
-            // Fast time: 2π·f(t)·τ with τ = 2R/c, sampled from the ADC start.
-            let tau = 2.0 * s.range / C;
-            let phase0 =
-                TAU * (cfg.start_hz + cfg.slope_hz_per_s * cfg.adc_start_s) * tau + s.phase;
-            let dphi = TAU * cfg.beat_hz(s.range) / cfg.sample_rate;
-            // A phasor recurrence in f64 instead of a sin/cos per sample (drift < 1e-12).
-            let rot = Complex64::from_polar(1.0, dphi);
-            let mut z = Complex64::from_polar(1.0, phase0);
-            for t in tone.iter_mut() {
-                *t = c32::new(z.re as f32, z.im as f32);
-                z *= rot;
-            }
-            for tx in 0..ntx {
-                for rx in 0..nrx {
-                    let ph = per_slot * tx as f64 + element_phase(tx, rx, s.u, s.w);
-                    let e = c32::new(
-                        (s.amplitude * ph.cos()) as f32,
-                        (s.amplitude * ph.sin()) as f32,
-                    );
-                    let dst = &mut acc[(tx * nrx + rx) * ns..][..ns];
-                    for (d, t) in dst.iter_mut().zip(&tone) {
-                        *d += e * t;
+        let mut by_group: Vec<(usize, &Scatterer)> = scatterers
+            .iter()
+            .filter(|s| s.amplitude > 0.0 && s.range > 0.0)
+            .map(|s| {
+                let per_loop = per_slot(s) * ntx as f64;
+                let g = (per_loop / step).round().rem_euclid(n_groups as f64) as usize;
+                (g, s)
+            })
+            .collect();
+        by_group.sort_by_key(|&(g, _)| g);
+        let used: Vec<usize> = {
+            let mut u: Vec<usize> = by_group.iter().map(|&(g, _)| g).collect();
+            u.dedup();
+            u
+        };
+        // Each group's (channel, sample) pattern Σ e ⊗ tone, as one product per group:
+        // [channels × n] · [n × samples], over its n scatterers.
+        let mut patterns = vec![c32::new(0.0, 0.0); used.len() * row];
+        let (mut gains, mut tones) = (Vec::new(), Vec::new());
+        let mut rest = &by_group[..];
+        for pattern in patterns.chunks_exact_mut(row) {
+            let n = rest.partition_point(|&(g, _)| g == rest[0].0);
+            let (group, after) = rest.split_at(n);
+            rest = after;
+            gains.clear();
+            tones.clear();
+            for &(_, s) in group {
+                let per_slot = per_slot(s);
+                for tx in 0..ntx {
+                    for rx in 0..nrx {
+                        let ph = per_slot * tx as f64 + element_phase(tx, rx, s.u, s.w);
+                        let (sin, cos) = ph.sin_cos();
+                        gains.push(c32::new(
+                            (s.amplitude * cos) as f32,
+                            (s.amplitude * sin) as f32,
+                        ));
                     }
                 }
+                // Fast time: 2π·f(t)·τ with τ = 2R/c, sampled from the ADC start.
+                let tau = 2.0 * s.range / C;
+                let phase0 =
+                    TAU * (cfg.start_hz + cfg.slope_hz_per_s * cfg.adc_start_s) * tau + s.phase;
+                let dphi = TAU * cfg.beat_hz(s.range) / cfg.sample_rate;
+                // A phasor recurrence in f64 instead of a sin/cos per sample (drift < 1e-12),
+                // TONE_LANES samples a step so that the multiplications do not wait on
+                // each other.
+                let rot = Complex64::from_polar(1.0, dphi);
+                let mut lanes = [Complex64::new(1.0, 0.0); TONE_LANES];
+                for i in 1..TONE_LANES {
+                    lanes[i] = lanes[i - 1] * rot;
+                }
+                let stride = lanes[TONE_LANES - 1] * rot;
+                let mut z = Complex64::from_polar(1.0, phase0);
+                let start = tones.len();
+                tones.resize(start + ns, c32::new(0.0, 0.0));
+                for block in tones[start..].chunks_mut(TONE_LANES) {
+                    for (t, lane) in block.iter_mut().zip(&lanes) {
+                        let v = z * lane;
+                        *t = c32::new(v.re as f32, v.im as f32);
+                    }
+                    z *= stride;
+                }
             }
+            faer::linalg::matmul::matmul(
+                MatMut::from_row_major_slice_mut(pattern, channels, ns),
+                Accum::Replace,
+                MatRef::from_row_major_slice(&gains, n, channels).transpose(),
+                MatRef::from_row_major_slice(&tones, n, ns),
+                c32::new(1.0, 0.0),
+                Par::Seq,
+            );
         }
-        // Spread the groups over the loops: out[c, :] = Σ_g exp(j·g·step·c) · group_g.
-        let used: Vec<(usize, &Vec<c32>)> = groups
-            .iter()
-            .enumerate()
-            .filter_map(|(g, v)| v.as_ref().map(|v| (g, v)))
-            .collect();
-        out.fill(c32::new(0.0, 0.0));
-        if !used.is_empty() {
+        // Spread the groups over the loops: out[c, :] = Σ_g exp(j·g·step·c) · pattern_g.
+        if used.is_empty() {
+            out.fill(c32::new(0.0, 0.0));
+        } else {
             let k = used.len();
             let doppler: Vec<c32> = (0..loops)
                 .flat_map(|c| {
-                    used.iter().map(move |(g, _)| {
-                        let ph = *g as f64 * step * c as f64;
+                    used.iter().map(move |&g| {
+                        let ph = g as f64 * step * c as f64;
                         c32::new(ph.cos() as f32, ph.sin() as f32)
                     })
                 })
                 .collect();
-            let patterns: Vec<c32> = used.iter().flat_map(|(_, v)| v.iter().copied()).collect();
-            let lhs = MatRef::from_row_major_slice(&doppler, loops, k);
-            let rhs = MatRef::from_row_major_slice(&patterns, k, row);
-            let dst = MatMut::from_row_major_slice_mut(out, loops, row);
             faer::linalg::matmul::matmul(
-                dst,
+                MatMut::from_row_major_slice_mut(out, loops, row),
                 Accum::Replace,
-                lhs,
-                rhs,
+                MatRef::from_row_major_slice(&doppler, loops, k),
+                MatRef::from_row_major_slice(&patterns, k, row),
                 c32::new(1.0, 0.0),
                 Par::Seq,
             );
@@ -290,11 +324,13 @@ fn quantize(out: &mut [c32], noise: f64, seed: u64) -> FrameReport {
     let mut report = FrameReport::default();
     let sigma = noise as f32;
     let mut q = |x: f32| {
-        let r = x.round();
-        if r.abs() > i16::MAX as f32 {
+        // Half away from zero, as f32::round, without its libm call (no SSE4.1 by default):
+        // the cast truncates toward zero and saturates.
+        let r = (x + 0.5f32.copysign(x)) as i32;
+        if r.unsigned_abs() > i16::MAX as u32 {
             report.clipped += 1;
         }
-        r.clamp(i16::MIN as f32, i16::MAX as f32)
+        r.clamp(i16::MIN as i32, i16::MAX as i32) as f32
     };
     for z in out.iter_mut() {
         let (nr, ni): (f32, f32) = if sigma > 0.0 {

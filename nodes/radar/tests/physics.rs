@@ -4,6 +4,7 @@
 
 use faer::c32;
 use gradeflow_radar::FmcwConfig;
+use gradeflow_radar::config::element_phase;
 use gradeflow_radar::sim::{Scatterer, SimParams, Synthesizer, point_target};
 use std::f64::consts::TAU;
 
@@ -221,4 +222,69 @@ fn iiqq_words_round_trip_through_the_dca1000_layout() {
     gradeflow_radar::sim::to_iiqq(&f, &mut words);
     let back = gradeflow_fft::iq_from_iiqq(&words).unwrap();
     assert_eq!(back, f);
+}
+
+/// Every sample of a frame against the signal model evaluated directly, per scatterer and
+/// sample: `a·exp(j(2π f τ + speckle + Doppler per slot · (loop·tx_count + tx) + element))`.
+/// Speeds are put on the synthesiser's Doppler grid (a quarter bin), where it is exact.
+#[test]
+fn every_sample_matches_the_signal_model_evaluated_directly() {
+    let cfg = FmcwConfig::grt_indoor();
+    let [loops, ntx, nrx, _] = cfg.frame_shape();
+    let lambda = cfg.wavelength();
+    // The speed whose phase advances by `quarter_bins` quarter Doppler bins per loop.
+    let on_grid = |quarter_bins: f64| {
+        quarter_bins * TAU / (4 * loops) as f64 * lambda / (TAU * 2.0 * cfg.slot_s() * ntx as f64)
+    };
+    let targets: Vec<Scatterer> = [
+        (1.3, 0.0, 20.0, 0.1, 900.0),
+        (2.7, 3.0, -35.0, -0.2, 1400.0),
+        (2.71, 3.0, 10.0, 0.0, 700.0),
+        (5.9, -7.0, 0.0, 0.3, 2500.0),
+        (8.4, 41.0, 60.0, -0.1, 400.0),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, &(range, quarter_bins, az_deg, w, amplitude))| {
+        let az: f64 = f64::to_radians(az_deg);
+        Scatterer {
+            range,
+            radial_velocity: on_grid(quarter_bins),
+            u: az.sin() * (1.0f64 - w * w).sqrt(),
+            w,
+            amplitude,
+            phase: 0.7 * i as f64,
+        }
+    })
+    .collect();
+    let got = frame(&targets);
+    let mut worst = 0.0f64;
+    for c in 0..loops {
+        for tx in 0..ntx {
+            for rx in 0..nrx {
+                for (k, z) in sample(&got, c, tx, rx).iter().enumerate() {
+                    let (mut re, mut im) = (0.0f64, 0.0f64);
+                    for s in &targets {
+                        let t = k as f64 / cfg.sample_rate;
+                        let tau = 2.0 * s.range / gradeflow_radar::config::C;
+                        let fast =
+                            TAU * (cfg.start_hz + cfg.slope_hz_per_s * (cfg.adc_start_s + t)) * tau;
+                        let per_slot = TAU * 2.0 * s.radial_velocity * cfg.slot_s() / lambda;
+                        let ph = fast
+                            + s.phase
+                            + per_slot * (c * ntx + tx) as f64
+                            + element_phase(tx, rx, s.u, s.w);
+                        re += s.amplitude * ph.cos();
+                        im += s.amplitude * ph.sin();
+                    }
+                    let err = (z.re as f64 - re.round())
+                        .abs()
+                        .max((z.im as f64 - im.round()).abs());
+                    worst = worst.max(err);
+                }
+            }
+        }
+    }
+    // int16 rounding of a float32 sum of five terms: at most one count apart.
+    assert!(worst <= 1.0, "largest difference {worst} counts");
 }

@@ -4,7 +4,7 @@
 //! boxes and the crates that do this (bvh, parry3d) bring a whole linear-algebra stack.
 
 use crate::geometry::{Aabb, Ray};
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 #[derive(Debug, Clone)]
 enum Node {
@@ -12,13 +12,45 @@ enum Node {
     Inner { left: u32, right: u32 },
 }
 
+/// A box in SIMD registers' layout (glam's `Vec3A`): a slab test is a few vector operations
+/// instead of three of each.
+#[derive(Debug, Clone, Copy)]
+struct Slabs {
+    min: Vec3A,
+    max: Vec3A,
+}
+
+impl Slabs {
+    fn of(b: &Aabb) -> Slabs {
+        Slabs {
+            min: b.min.into(),
+            max: b.max.into(),
+        }
+    }
+
+    /// Entry and exit distances of the ray's line through the box, per axis.
+    fn distances(&self, origin: Vec3A, inv: Vec3A) -> (Vec3A, Vec3A) {
+        let t1 = (self.min - origin) * inv;
+        let t2 = (self.max - origin) * inv;
+        (t1.min(t2), t1.max(t2))
+    }
+
+    /// Whether the ray passes through the box (from inside too) before `max_t`.
+    fn overlaps(&self, origin: Vec3A, inv: Vec3A, max_t: f32) -> bool {
+        let (near, far) = self.distances(origin, inv);
+        near.max_element().max(0.0) <= far.min_element().min(max_t)
+    }
+}
+
 /// A bounding-volume hierarchy over a list of boxes; [`Bvh::cast`] finds the nearest hit.
 #[derive(Debug, Clone, Default)]
 pub struct Bvh {
-    bounds: Vec<Aabb>,
+    bounds: Vec<Slabs>,
     nodes: Vec<Node>,
     /// Box indices, grouped so that each leaf owns a contiguous run.
     order: Vec<u32>,
+    /// The boxes in `order`, so that a leaf's boxes are read side by side.
+    leaves: Vec<Slabs>,
 }
 
 const LEAF: usize = 4;
@@ -31,10 +63,16 @@ impl Bvh {
             bounds: vec![],
             nodes: vec![],
             order: (0..boxes.len() as u32).collect(),
+            leaves: vec![],
         };
         if !boxes.is_empty() {
             bvh.split(boxes, 0, boxes.len());
         }
+        bvh.leaves = bvh
+            .order
+            .iter()
+            .map(|&i| Slabs::of(&boxes[i as usize]))
+            .collect();
         bvh
     }
 
@@ -44,7 +82,7 @@ impl Bvh {
             union(b, boxes[i as usize])
         });
         let id = self.nodes.len() as u32;
-        self.bounds.push(bound);
+        self.bounds.push(Slabs::of(&bound));
         if end - start <= LEAF {
             self.nodes.push(Node::Leaf {
                 start: start as u32,
@@ -72,11 +110,15 @@ impl Bvh {
         id
     }
 
-    /// Nearest hit within `max_t`: (distance, normal, box index).
-    pub fn cast(&self, boxes: &[Aabb], ray: &Ray, max_t: f32) -> Option<(f32, Vec3, u32)> {
+    /// Nearest hit within `max_t`: (distance, normal, box index), for the boxes the
+    /// hierarchy was built over. Rays starting inside a box do not hit it (the rig never
+    /// stands inside geometry), as [`Aabb::intersect`].
+    pub fn cast(&self, ray: &Ray, max_t: f32) -> Option<(f32, Vec3, u32)> {
         if self.nodes.is_empty() {
             return None;
         }
+        let (origin, inv) = (Vec3A::from(ray.origin), Vec3A::from(ray.inv()));
+        // The nearest entry so far, as a position in `leaves`; its normal is found once.
         let mut best = None;
         let mut limit = max_t;
         let mut stack = [0u32; 64];
@@ -84,15 +126,17 @@ impl Bvh {
         while top > 0 {
             top -= 1;
             let n = stack[top] as usize;
-            if !self.bounds[n].overlaps_ray(ray, limit) {
+            if !self.bounds[n].overlaps(origin, inv, limit) {
                 continue;
             }
             match self.nodes[n] {
                 Node::Leaf { start, len } => {
-                    for &i in &self.order[start as usize..(start + len) as usize] {
-                        if let Some((t, normal)) = boxes[i as usize].intersect(ray, limit) {
-                            limit = t;
-                            best = Some((t, normal, i));
+                    for k in start as usize..(start + len) as usize {
+                        let (near, far) = self.leaves[k].distances(origin, inv);
+                        let enter = near.max_element();
+                        if enter <= far.min_element() && enter > 1e-4 && enter < limit {
+                            limit = enter;
+                            best = Some(k);
                         }
                     }
                 }
@@ -103,7 +147,19 @@ impl Bvh {
                 }
             }
         }
-        best
+        let k = best?;
+        let (near, _) = self.leaves[k].distances(origin, inv);
+        // The entered face is on the axis whose slab was entered last.
+        let axis = if limit == near.x {
+            0
+        } else if limit == near.y {
+            1
+        } else {
+            2
+        };
+        let mut normal = Vec3::ZERO;
+        normal[axis] = -ray.dir[axis].signum();
+        Some((limit, normal, self.order[k]))
     }
 }
 
@@ -141,9 +197,9 @@ mod tests {
             let brute = boxes
                 .iter()
                 .enumerate()
-                .filter_map(|(i, b)| b.intersect(&ray, 100.0).map(|(t, _)| (t, i as u32)))
+                .filter_map(|(i, b)| b.intersect(&ray, 100.0).map(|(t, n)| (t, n, i as u32)))
                 .min_by(|x, y| x.0.total_cmp(&y.0));
-            let fast = bvh.cast(&boxes, &ray, 100.0).map(|(t, _, i)| (t, i));
+            let fast = bvh.cast(&ray, 100.0);
             assert_eq!(brute, fast, "ray {k}");
         }
     }

@@ -23,6 +23,11 @@ impl Ray {
         }
     }
 
+    /// The reciprocal of the direction, per axis (infinite along an axis it is parallel to).
+    pub fn inv(&self) -> Vec3 {
+        self.inv
+    }
+
     /// The point `t` metres along the ray.
     pub fn at(&self, t: f32) -> Vec3 {
         self.origin + self.dir * t
@@ -74,15 +79,6 @@ impl Aabb {
     /// Distance from `p` to the box (0 inside).
     pub fn distance(&self, p: Vec3) -> f32 {
         (self.min - p).max(p - self.max).max(Vec3::ZERO).length()
-    }
-
-    /// Whether the ray passes through the box (from inside too) before `max_t`.
-    pub fn overlaps_ray(&self, ray: &Ray, max_t: f32) -> bool {
-        let t1 = (self.min - ray.origin) * ray.inv;
-        let t2 = (self.max - ray.origin) * ray.inv;
-        let enter = t1.min(t2).max_element().max(0.0);
-        let exit = t1.max(t2).min_element().min(max_t);
-        enter <= exit
     }
 
     /// Slab test: entry distance in (0, max_t) and the normal of the face entered.

@@ -113,7 +113,6 @@ pub struct Snapshot {
     pub objects: Vec<Object>,
     /// Distance from the rig beyond which objects were left out, m.
     pub horizon: f32,
-    boxes: Vec<Aabb>,
     bvh: Bvh,
 }
 
@@ -137,7 +136,6 @@ impl Snapshot {
             pose,
             objects,
             horizon,
-            boxes,
             bvh,
         }
     }
@@ -145,7 +143,7 @@ impl Snapshot {
     /// The nearest hit of a world-space ray within `max_t`.
     pub fn cast(&self, ray: &Ray, max_t: f32) -> Option<Hit> {
         self.bvh
-            .cast(&self.boxes, ray, max_t)
+            .cast(ray, max_t)
             .map(|(t, normal, object)| Hit { t, normal, object })
     }
 }

@@ -206,7 +206,13 @@ fn run_graph(g: &Graph, args: &RunArgs) -> Result<ExitCode> {
     }
     Ok(match outcome {
         Outcome::Completed | Outcome::Stopped(_) => {
-            tracing::info!("graph {:?} {}", g.name(), report.outcome);
+            tracing::info!(
+                "graph {:?} {}: {} source frames, {:.1} ms of CPU per frame in all",
+                g.name(),
+                report.outcome,
+                report.source_frames,
+                report.cpu_ms_per_frame
+            );
             ExitCode::SUCCESS
         }
         Outcome::Failed { node, reason } => {

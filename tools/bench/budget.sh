@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# The default graph's CPU budget: one run on the machine as it is, then the same run beside a
+# one-core busy loop, one after the other. Issue 15's bar: ≤ 90 ms of CPU per frame in all,
+# and ≥ 9.5 Hz with no drops beside the busy loop.
+#
+#   tools/bench/budget.sh [FRAMES] [OUT_DIR]     (default 300 frames, docs/bench/budget)
+#
+# Per node: CPU per source frame (a node that handles only some frames, like metrics with
+# score_every, counts at its share), rate, latency and drops, from the run summaries
+# (OUT_DIR/{idle,hog}.json). Acquisition to refined depth is the diffusion node's latency.
+# Build first: cargo build --release --workspace.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+frames=${1:-300}
+out=${2:-docs/bench/budget}
+mkdir -p "$out"
+root=$(pwd)
+tmp=$(mktemp -d)
+hog=
+trap '[ -n "$hog" ] && kill $hog 2>/dev/null; rm -rf "$tmp"' EXIT
+# A renamed copy, so a graph.toml already running on this host does not refuse it.
+sed -e "s|name = \"default\"|name = \"budget-$$\"|" -e "s|\"models/|\"$root/models/|" \
+    graph.toml > "$tmp/graph.toml"
+
+loads=()
+for run in idle hog; do
+    if [ "$run" = hog ]; then
+        python3 -c 'while True: pass' &
+        hog=$!
+    fi
+    loads+=("$(cut -d' ' -f1-3 /proc/loadavg)")
+    target/release/gradeflow run "$tmp/graph.toml" --frames "$frames" --status-every 0 \
+        --summary "$out/$run.json" > "$out/$run.log" 2>&1
+done
+
+python3 - "$out" "$frames" "${loads[@]}" <<'PY'
+import json, os, sys
+out, frames, loads = sys.argv[1], sys.argv[2], sys.argv[3:]
+with open("/proc/cpuinfo") as f:
+    cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
+runs = {r: json.load(open(f"{out}/{r}.json")) for r in ["idle", "hog"]}
+lines = [f"# The default graph's CPU budget ({frames} frames a run)\n",
+         f"Machine: {os.cpu_count()} vCPUs, {cpu}. Load average (1, 5, 15 min) at the start of "
+         f"the idle run: {loads[0]}; of the run beside a one-core busy loop: {loads[1]}.",
+         f"Command: `tools/bench/budget.sh {frames}`\n",
+         "| node | idle: CPU ms/frame | Hz | latency p50 / p99 ms | drops | hog: CPU ms/frame | Hz | latency p50 / p99 ms | drops |",
+         "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+def cells(s, node):
+    n = s["nodes"][node]
+    return (f"{n['cpu_ms'] / s['source_frames']:.1f} | {n['hz']:.1f} | "
+            f"{n['latency_p50_ms']:.0f} / {n['latency_p99_ms']:.0f} | {n['dropped']}")
+for node in runs["idle"]["nodes"]:
+    lines.append(f"| {node} | {cells(runs['idle'], node)} | {cells(runs['hog'], node)} |")
+total = lambda s: f"**{s['cpu_ms_per_frame']:.1f}**"
+drops = lambda s: sum(n["dropped"] for n in s["nodes"].values())
+lines.append(f"| **all** | {total(runs['idle'])} | | | {drops(runs['idle'])} | {total(runs['hog'])} | | | {drops(runs['hog'])} |")
+for r, s in runs.items():
+    settled = ["delivered", "stale", "unmatched", "expired", "malformed", "lost_in_crash", "held"]
+    unbalanced = [e for e in s["edges"] if sum(e[k] for k in settled) != e["received"]]
+    slow = max(s["edges"], key=lambda e: e["latency_p50_ms"] or 0)
+    lines.append(f"\n{r}: {s['outcome']}, {s['source_frames']} source frames in {s['duration_s']:.1f} s; "
+                 f"{len(s['edges'])} edges, {len(unbalanced)} unbalanced; slowest hop "
+                 f"{slow['from']} → {slow['to']} (p50 {slow['latency_p50_ms']:.0f} ms).")
+open(f"{out}/budget.md", "w").write("\n".join(lines) + "\n")
+print("\n".join(lines))
+PY
