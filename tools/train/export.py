@@ -14,6 +14,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import models as M  # noqa: E402
+import tract_ops  # noqa: E402
 from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, build  # noqa: E402
 
 OPSET = 17
@@ -73,7 +74,9 @@ def export_one(name, net, out_dir, parity_dir, sample=None):
                           opset_version=OPSET, dynamo=False, do_constant_folding=True)
     import onnx
     import onnxruntime as ort
-    m = onnx.load(path)
+    # Ops tract runs slowly, rewritten exactly; the parity check below runs on the result.
+    m, _ = tract_ops.rewrite(onnx.load(path))
+    onnx.save(m, path)
     onnx.checker.check_model(m, full_check=True)
     so = ort.SessionOptions()
     so.intra_op_num_threads = 1
