@@ -1,18 +1,18 @@
-//! `gradeflow bench ipc`: one-way latency and throughput between two processes, for the
-//! gradeflow SDK, raw iceoryx2 in the same wake-up mode, and a copying Unix-socket baseline,
-//! all in one run.
+//! `gradeflow bench ipc` and `gradeflow bench peers`: one-way latency and throughput
+//! between two processes, for the gradeflow SDK, raw iceoryx2 in the same wake-up mode, a
+//! copying Unix-socket baseline, the Python SDK and the peer frameworks (dora-rs, Zenoh's
+//! shared memory), all in one run (the driver: `bench_table`).
 //!
-//! Every transport does the same work per message: the sender fills the whole payload,
-//! stamps the time and sends; the receiver takes the time as soon as the message is
-//! available to it (for the socket, once every byte has been read: that is its copy).
-//!
-//! The transports take turns: each size runs in `--rounds` rounds, every transport once per
-//! round with new processes, and each transport's samples are pooled over the rounds. On a
-//! small VM where a process pair lands on the vCPUs moves its p50 by up to 2× from one start
-//! to the next; pooled over many starts, neither that nor a slow minute decides a figure.
+//! Every transport does the same work per message (`gradeflow_bench_protocol`): the sender
+//! fills the whole payload, stamps the time and sends; the receiver takes the time as soon
+//! as the message is available to it (for the socket, once every byte has been read: that
+//! is its copy).
 
+use crate::bench_dora::Dora;
+use crate::bench_table::Plan;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand, ValueEnum};
+use gradeflow_bench_protocol::{Collector, PeerParams, PeerResult, Role};
 use gradeflow_core::contract::{Contract, PortContract};
 use gradeflow_core::graph::Graph;
 use gradeflow_core::node::{FrameMeta, NodeContext};
@@ -31,6 +31,8 @@ pub enum BenchCmd {
     Bridge(crate::bench_bridge::BridgeArgs),
     /// Inter-process latency and throughput: SDK vs raw iceoryx2 vs Unix socket.
     Ipc(IpcArgs),
+    /// The same against the peer frameworks: dora-rs 1.1 Rust nodes and Zenoh shared memory.
+    Peers(PeersArgs),
 }
 
 #[derive(Args)]
@@ -38,6 +40,28 @@ pub struct IpcArgs {
     /// Payload sizes (suffixes K and M are powers of 1024).
     #[arg(long, value_delimiter = ',', default_value = "1K,64K,1M,4M,16M")]
     sizes: Vec<String>,
+    /// Transports to run.
+    #[arg(long, value_delimiter = ',', default_value = "sdk,raw,uds")]
+    transports: Vec<Transport>,
+    #[command(flatten)]
+    table: TableArgs,
+}
+
+#[derive(Args)]
+pub struct PeersArgs {
+    /// Payload sizes (suffixes K and M are powers of 1024).
+    #[arg(long, value_delimiter = ',', default_value = "4K,64K,1M,4M,16M")]
+    sizes: Vec<String>,
+    /// Transports to run.
+    #[arg(long, value_delimiter = ',', default_value = "sdk,dora-rust,zenoh-shm")]
+    transports: Vec<Transport>,
+    #[command(flatten)]
+    table: TableArgs,
+}
+
+/// What `bench ipc` and `bench peers` share: the run's shape and where the peers are.
+#[derive(Args)]
+pub struct TableArgs {
     /// Messages timed per size and transport (after warm-up), over all rounds.
     #[arg(long, default_value_t = 500)]
     count: u64,
@@ -46,9 +70,6 @@ pub struct IpcArgs {
     rounds: u64,
     #[arg(long, value_enum, default_value_t = Wake::Waitset)]
     wake: Wake,
-    /// Transports to run.
-    #[arg(long, value_delimiter = ',', default_value = "sdk,raw,uds")]
-    transports: Vec<Transport>,
     /// Write one JSON record per transport and size here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -56,13 +77,17 @@ pub struct IpcArgs {
     /// (default: `$GRADEFLOW_PYTHON`, else `$VIRTUAL_ENV/bin/python`, else `python3`).
     #[arg(long)]
     python: Option<PathBuf>,
-    /// The dora CLI of the dora-python transport (default: `dora` on PATH); its peers run
-    /// on the `python` beside it.
+    /// The dora CLI of the dora transports (default: `dora` on PATH); the dora-python
+    /// peers run on the `python` beside it.
     #[arg(long)]
     dora: Option<PathBuf>,
-    /// The dora peer's files.
+    /// The dora-python peer's files.
     #[arg(long, default_value = "tools/bench/dora")]
     dora_dir: PathBuf,
+    /// The peer frameworks' bench binaries (dora-peer, zenoh-shm-peer), built from
+    /// tools/bench/peers.
+    #[arg(long, default_value = "target/peers/release")]
+    peers_bin: PathBuf,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize, Debug)]
@@ -85,36 +110,32 @@ pub enum Transport {
     Python,
     /// Python to Python through dora-rs 1.1's Python API (`tools/bench/dora`, `dora run`).
     DoraPython,
+    /// Rust to Rust through dora-rs 1.1 (`dora-node-api`; `tools/bench/peers`, `dora run`).
+    DoraRust,
+    /// Zenoh 1.10 pub/sub from an SHM provider's buffers (`tools/bench/peers`).
+    ZenohShm,
 }
 
 impl Transport {
-    fn name(self) -> &'static str {
+    pub fn name(self) -> &'static str {
         match self {
             Transport::Sdk => "gradeflow-sdk",
             Transport::Raw => "iceoryx2-raw",
             Transport::Uds => "unix-socket",
             Transport::Python => "python-sdk",
             Transport::DoraPython => "dora-python",
+            Transport::DoraRust => "dora-rust",
+            Transport::ZenohShm => "zenoh-shm",
         }
     }
 }
 
 #[derive(Args, Clone)]
 pub struct PeerArgs {
-    #[arg(long, value_enum)]
-    role: Role,
+    #[command(flatten)]
+    params: PeerParams,
     #[arg(long, value_enum)]
     transport: Transport,
-    #[arg(long)]
-    bytes: usize,
-    #[arg(long)]
-    count: u64,
-    #[arg(long)]
-    warmup: u64,
-    #[arg(long)]
-    burst: u64,
-    #[arg(long)]
-    period_us: u64,
     #[arg(long, value_enum)]
     wake: Wake,
     /// Graph file (sdk), service name (raw) or socket path (uds).
@@ -122,139 +143,121 @@ pub struct PeerArgs {
     endpoint: String,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Debug)]
-enum Role {
-    Tx,
-    Rx,
+/// How each transport's peers are started, found before the first turn so that a missing
+/// one fails at once.
+pub struct Peers {
+    pub wake: Wake,
+    python: Option<PathBuf>,
+    dora_python: Option<Dora>,
+    dora_rust: Option<Dora>,
+    zenoh_shm: Option<PathBuf>,
 }
 
-/// What a receiver reports back on stdout.
-#[derive(Serialize, Deserialize)]
-pub struct PeerResult {
-    latencies_ns: Vec<u64>,
-    burst_msgs_per_s: f64,
+/// How to build the peer frameworks' binaries, for the error that finds one missing.
+pub const BUILD_PEERS: &str = "build them with `cargo build --release --manifest-path tools/bench/peers/Cargo.toml` \
+     (or pass --peers-bin DIR)";
+
+impl Peers {
+    fn find(transports: &[Transport], a: &TableArgs) -> Result<Peers> {
+        let uses = |t: Transport| transports.contains(&t);
+        Ok(Peers {
+            wake: a.wake,
+            python: if uses(Transport::Python) {
+                Some(match &a.python {
+                    Some(p) => p.clone(),
+                    None => {
+                        gradeflow_core::graph::exec::default_python().map_err(anyhow::Error::msg)?
+                    }
+                })
+            } else {
+                None
+            },
+            dora_python: uses(Transport::DoraPython)
+                .then(|| Dora::python(a.dora.as_deref(), &a.dora_dir))
+                .transpose()?,
+            dora_rust: uses(Transport::DoraRust)
+                .then(|| Dora::rust(a.dora.as_deref(), &a.peers_bin))
+                .transpose()?,
+            zenoh_shm: uses(Transport::ZenohShm)
+                .then(|| peer_binary(&a.peers_bin, "zenoh-shm-peer"))
+                .transpose()?,
+        })
+    }
 }
 
-#[derive(Serialize)]
-struct Record {
-    transport: &'static str,
-    bytes: usize,
-    p50_us: f64,
-    p99_us: f64,
-    max_us: f64,
-    msgs_per_s: f64,
+/// `dir/name`, absolute, or an error saying how to build it.
+pub fn peer_binary(dir: &Path, name: &str) -> Result<PathBuf> {
+    let path = dir.join(name);
+    if !path.is_file() {
+        bail!("no peer binary {}: {BUILD_PEERS}", path.display());
+    }
+    Ok(std::fs::canonicalize(&path)?)
 }
 
 pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
-    let args = match cmd {
-        BenchCmd::Ipc(args) => args,
+    let (title, sizes, transports, table) = match cmd {
+        BenchCmd::Ipc(a) => ("ipc", a.sizes, a.transports, a.table),
+        BenchCmd::Peers(a) => ("peers", a.sizes, a.transports, a.table),
         BenchCmd::Bridge(args) => return crate::bench_bridge::run(args),
     };
-    let sizes: Vec<usize> = args
-        .sizes
-        .iter()
-        .map(|s| parse_size(s))
-        .collect::<Result<_>>()?;
-    let dir = tempdir()?;
-    println!("gradeflow bench ipc — {}", machine());
-    let per_round = args.count.div_ceil(args.rounds);
-    println!(
-        "wake-up: {:?}; {} timed messages per size and transport after warm-up, in {} interleaved rounds\n",
-        args.wake,
-        per_round * args.rounds,
-        args.rounds
-    );
-    println!(
-        "{:<14} {:>10} {:>9} {:>9} {:>9} {:>11}",
-        "transport", "bytes", "p50_us", "p99_us", "max_us", "msgs_per_s"
-    );
-    let mut records = vec![];
-    for &bytes in &sizes {
-        let mut pooled: Vec<(Vec<u64>, Vec<f64>)> = vec![Default::default(); args.transports.len()];
-        for round in 0..args.rounds {
-            for (i, &t) in args.transports.iter().enumerate() {
-                let result = measure(t, bytes, per_round, round, &args, &dir)
-                    .with_context(|| format!("{} at {bytes} bytes", t.name()))?;
-                pooled[i].0.extend(result.latencies_ns);
-                pooled[i].1.push(result.burst_msgs_per_s);
-            }
-        }
-        for (&t, (lat, bursts)) in args.transports.iter().zip(pooled) {
-            let r = record(t, bytes, lat, bursts)?;
-            println!(
-                "{:<14} {:>10} {:>9.1} {:>9.1} {:>9.1} {:>11.0}",
-                r.transport, r.bytes, r.p50_us, r.p99_us, r.max_us, r.msgs_per_s
-            );
-            records.push(r);
-        }
-        print_ratios(&records, bytes);
-    }
-    let _ = std::fs::remove_dir_all(&dir);
-    if let Some(path) = args.json {
-        std::fs::write(&path, serde_json::to_string_pretty(&records)?)
-            .with_context(|| format!("cannot write {}", path.display()))?;
-    }
+    let sizes: Vec<usize> = sizes.iter().map(|s| parse_size(s)).collect::<Result<_>>()?;
+    let peers = Peers::find(&transports, &table)?;
+    let plan = Plan {
+        title,
+        sizes: &sizes,
+        transports: &transports,
+        count: table.count,
+        rounds: table.rounds,
+        json: table.json.as_deref(),
+    };
+    crate::bench_table::run(&plan, &peers)?;
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_ratios(records: &[Record], bytes: usize) {
-    let p50 = |t: Transport| {
-        records
-            .iter()
-            .find(|r| r.bytes == bytes && r.transport == t.name())
-            .map(|r| r.p50_us)
-    };
-    let mut parts = vec![];
-    if let (Some(s), Some(r)) = (p50(Transport::Sdk), p50(Transport::Raw)) {
-        parts.push(format!("sdk/raw p50 = {:.2}×", s / r));
-    }
-    if let (Some(s), Some(u)) = (p50(Transport::Sdk), p50(Transport::Uds)) {
-        parts.push(format!("socket/sdk p50 = {:.1}×", u / s));
-    }
-    if let (Some(s), Some(p)) = (p50(Transport::Sdk), p50(Transport::Python)) {
-        parts.push(format!("python/sdk p50 = {:.2}×", p / s));
-    }
-    if let (Some(p), Some(d)) = (p50(Transport::Python), p50(Transport::DoraPython)) {
-        parts.push(format!("dora-python/python p50 = {:.1}×", d / p));
-    }
-    if !parts.is_empty() {
-        println!("{:>14} {}", "", parts.join(", "));
-    }
-}
-
-/// One turn of transport `t`: `count` timed messages of `bytes` between two new processes.
-fn measure(
+/// One turn of transport `t`: `p.count` timed messages of `p.bytes` between two new
+/// processes; `tag` names the turn's files and services.
+pub fn measure(
     t: Transport,
-    bytes: usize,
-    count: u64,
-    round: u64,
-    args: &IpcArgs,
+    p: &PeerParams,
+    peers: &Peers,
     dir: &Path,
+    tag: &str,
 ) -> Result<PeerResult> {
-    let tag = format!("{}-{}-{bytes}-{round}", std::process::id(), t.name());
-    // Large frames at a lower rate so each one is delivered before the next is produced.
-    let period_us = (bytes as u64 / 1024).clamp(1000, 20_000);
-    let burst = (256 * 1024 * 1024 / bytes as u64).clamp(32, 2000);
+    let found = "found before the first turn";
+    // A dora turn is a dataflow that `dora run` starts, not a pair of peers.
+    match t {
+        Transport::DoraPython => {
+            return peers
+                .dora_python
+                .as_ref()
+                .expect(found)
+                .measure(p, dir, tag);
+        }
+        Transport::DoraRust => return peers.dora_rust.as_ref().expect(found).measure(p, dir, tag),
+        _ => {}
+    }
     let endpoint = match t {
         Transport::Sdk | Transport::Python => {
             let path = dir.join(format!("{tag}.toml"));
-            std::fs::write(&path, bench_graph(&tag, bytes, args.wake))?;
+            std::fs::write(&path, bench_graph(tag, p.bytes, peers.wake))?;
             path.display().to_string()
         }
         Transport::Raw => format!("gradeflow-bench/{tag}"),
         Transport::Uds => dir.join(format!("{tag}.sock")).display().to_string(),
-        // A dora turn is a dataflow that `dora run` starts, not a pair of peers.
-        Transport::DoraPython => {
-            let dora = crate::bench_dora::Dora::find(args.dora.as_deref(), &args.dora_dir)?;
-            return dora.measure(bytes, (count, WARMUP, burst, period_us), dir, &tag);
-        }
+        Transport::ZenohShm => format!("tcp/127.0.0.1:{}", crate::bench_bridge::free_port()?),
+        Transport::DoraPython | Transport::DoraRust => unreachable!("returned above"),
     };
-    let peer = |role: &str| -> Result<std::process::Child> {
+    let peer = |role: Role| -> Result<std::process::Child> {
         let mut cmd = match t {
             // The wake-up mode is the bench graph's, which the Python SDK reads too.
             Transport::Python => {
-                let mut cmd = Command::new(python(args)?);
+                let mut cmd = Command::new(peers.python.as_ref().expect(found));
                 cmd.args(["-m", "gradeflow.bench_peer"]);
+                cmd
+            }
+            Transport::ZenohShm => {
+                let mut cmd = Command::new(peers.zenoh_shm.as_ref().expect(found));
+                cmd.args(["--key", &format!("gradeflow-bench/{tag}")]);
                 cmd
             }
             _ => {
@@ -262,26 +265,18 @@ fn measure(
                 cmd.args(["bench-peer", "--transport"])
                     .arg(format!("{t:?}").to_lowercase())
                     .arg("--wake")
-                    .arg(format!("{:?}", args.wake).to_lowercase());
+                    .arg(format!("{:?}", peers.wake).to_lowercase());
                 cmd
             }
         };
-        cmd.args(["--role", role])
-            .args(["--bytes", &bytes.to_string(), "--count", &count.to_string()])
-            .args([
-                "--warmup",
-                &WARMUP.to_string(),
-                "--burst",
-                &burst.to_string(),
-            ])
-            .args(["--period-us", &period_us.to_string()])
+        cmd.args(p.with_role(role).to_args())
             .args(["--endpoint", &endpoint])
             .stdout(Stdio::piped())
             .spawn()
             .context("cannot start bench peer")
     };
-    let rx = peer("rx")?;
-    let mut tx = peer("tx")?;
+    let rx = peer(Role::Rx)?;
+    let mut tx = peer(Role::Tx)?;
     let out = rx.wait_with_output()?;
     let tx_status = tx.wait()?;
     if !out.status.success() || !tx_status.success() {
@@ -290,34 +285,8 @@ fn measure(
     serde_json::from_slice(&out.stdout).context("bad peer output")
 }
 
-/// The interpreter of the Python transports.
-fn python(args: &IpcArgs) -> Result<PathBuf> {
-    match &args.python {
-        Some(p) => Ok(p.clone()),
-        None => gradeflow_core::graph::exec::default_python().map_err(anyhow::Error::msg),
-    }
-}
-
 /// Messages sent before the timed ones, while the receiver settles.
-const WARMUP: u64 = 20;
-
-/// Latency quantiles of the pooled samples; throughput is the median round's burst.
-fn record(t: Transport, bytes: usize, mut lat: Vec<u64>, mut bursts: Vec<f64>) -> Result<Record> {
-    if lat.is_empty() {
-        bail!("{} at {bytes} bytes: no messages received", t.name());
-    }
-    lat.sort_unstable();
-    bursts.sort_by(f64::total_cmp);
-    let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
-    Ok(Record {
-        transport: t.name(),
-        bytes,
-        p50_us: q(0.50),
-        p99_us: q(0.99),
-        max_us: *lat.last().expect("non-empty") as f64 / 1e3,
-        msgs_per_s: bursts[bursts.len() / 2],
-    })
-}
+pub const WARMUP: u64 = 20;
 
 fn bench_graph(tag: &str, bytes: usize, wake: Wake) -> String {
     let wake = match wake {
@@ -348,77 +317,21 @@ queue = 4
     )
 }
 
-/// One side of a measurement. The sender sends `warmup + count` paced messages, then
-/// `burst` back-to-back ones (lossless, so the receiver's rate is the throughput).
+/// One side of a measurement of gradeflow's own transports.
 pub fn peer(a: PeerArgs) -> Result<ExitCode> {
-    match (a.transport, a.role) {
+    match (a.transport, a.params.role) {
         (Transport::Sdk, Role::Tx) => sdk_tx(&a)?,
-        (Transport::Sdk, Role::Rx) => emit(sdk_rx(&a)?)?,
+        (Transport::Sdk, Role::Rx) => sdk_rx(&a)?.emit()?,
         (Transport::Raw, Role::Tx) => raw_tx(&a)?,
-        (Transport::Raw, Role::Rx) => emit(raw_rx(&a)?)?,
+        (Transport::Raw, Role::Rx) => raw_rx(&a)?.emit()?,
         (Transport::Uds, Role::Tx) => uds_tx(&a)?,
-        (Transport::Uds, Role::Rx) => emit(uds_rx(&a)?)?,
-        (Transport::Python | Transport::DoraPython, _) => {
-            bail!("the Python transports' peers are Python scripts, not bench-peer")
-        }
+        (Transport::Uds, Role::Rx) => uds_rx(&a)?.emit()?,
+        (t, _) => bail!(
+            "{}'s peers are not bench-peer but its own programs",
+            t.name()
+        ),
     }
     Ok(ExitCode::SUCCESS)
-}
-
-fn emit(r: PeerResult) -> Result<()> {
-    println!("{}", serde_json::to_string(&r)?);
-    Ok(())
-}
-
-/// Send schedule shared by all transports: `(frame id, pause before it)`.
-fn schedule(a: &PeerArgs) -> impl Iterator<Item = (u64, Duration)> + '_ {
-    let paced = (0..a.warmup + a.count).map(|i| (i, Duration::from_micros(a.period_us)));
-    let burst = (0..a.burst).map(|i| (a.warmup + a.count + i, Duration::ZERO));
-    paced.chain(burst)
-}
-
-/// Collects receipts: latencies of the timed messages and the burst's rate.
-struct Collector<'a> {
-    a: &'a PeerArgs,
-    lat: Vec<u64>,
-    burst_start: Option<Instant>,
-    burst_seen: u64,
-}
-
-impl<'a> Collector<'a> {
-    fn new(a: &'a PeerArgs) -> Self {
-        Collector {
-            a,
-            lat: Vec::with_capacity(a.count as usize),
-            burst_start: None,
-            burst_seen: 0,
-        }
-    }
-
-    /// Record a message; returns true once the last one has arrived.
-    fn record(&mut self, frame_id: u64, pub_time_ns: u64, recv_ns: u64) -> bool {
-        let paced = self.a.warmup + self.a.count;
-        if frame_id >= self.a.warmup && frame_id < paced {
-            self.lat.push(recv_ns.saturating_sub(pub_time_ns));
-        }
-        if frame_id >= paced {
-            self.burst_start.get_or_insert_with(Instant::now);
-            self.burst_seen += 1;
-        }
-        frame_id + 1 >= paced + self.a.burst
-    }
-
-    fn finish(self) -> PeerResult {
-        let secs = self.burst_start.map_or(0.0, |t| t.elapsed().as_secs_f64());
-        PeerResult {
-            latencies_ns: self.lat,
-            burst_msgs_per_s: if secs > 0.0 {
-                (self.burst_seen - 1) as f64 / secs
-            } else {
-                0.0
-            },
-        }
-    }
 }
 
 fn sdk_context(a: &PeerArgs, id: &str) -> Result<NodeContext> {
@@ -432,12 +345,12 @@ fn sdk_context(a: &PeerArgs, id: &str) -> Result<NodeContext> {
 fn sdk_tx(a: &PeerArgs) -> Result<()> {
     let ctx = sdk_context(a, "tx")?;
     let out = ctx.output("data")?;
-    for (i, pause) in schedule(a) {
+    for (i, pause) in a.params.schedule() {
         if !pause.is_zero() {
             std::thread::sleep(pause);
         }
         let meta = FrameMeta::acquired_now(i);
-        out.publish(meta, &[a.bytes as u64], |buf| buf.fill(i as u8))?;
+        out.publish(meta, &[a.params.bytes as u64], |buf| buf.fill(i as u8))?;
     }
     out.finish()?;
     Ok(())
@@ -446,7 +359,7 @@ fn sdk_tx(a: &PeerArgs) -> Result<()> {
 fn sdk_rx(a: &PeerArgs) -> Result<PeerResult> {
     let ctx = sdk_context(a, "rx")?;
     let mut inputs = ctx.inputs()?;
-    let mut c = Collector::new(a);
+    let mut c = Collector::new(&a.params);
     while let Some(set) = inputs.recv()? {
         let now = now_ns();
         let h = set.get("data")?.header();
@@ -505,7 +418,7 @@ fn raw_tx(a: &PeerArgs) -> Result<()> {
     let (data, event) = raw_services(a, &node)?;
     let publisher = data
         .publisher_builder()
-        .initial_max_slice_len(a.bytes)
+        .initial_max_slice_len(a.params.bytes)
         .allocation_strategy(AllocationStrategy::Static)
         .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
         .create()
@@ -517,13 +430,13 @@ fn raw_tx(a: &PeerArgs) -> Result<()> {
     while data.dynamic_config().number_of_subscribers() < 1 {
         std::thread::sleep(Duration::from_millis(1));
     }
-    let header = TensorHeader::new(DType::U8, &[a.bytes as u64]).expect("rank 1");
-    for (i, pause) in schedule(a) {
+    let header = TensorHeader::new(DType::U8, &[a.params.bytes as u64]).expect("rank 1");
+    for (i, pause) in a.params.schedule() {
         if !pause.is_zero() {
             std::thread::sleep(pause);
         }
         let sample = publisher
-            .loan_slice_uninit(a.bytes)
+            .loan_slice_uninit(a.params.bytes)
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         // SAFETY: u8 has no invalid bit patterns; the payload is filled right away.
         let mut sample = unsafe { sample.assume_init() };
@@ -557,7 +470,7 @@ fn raw_rx(a: &PeerArgs) -> Result<PeerResult> {
     let _guard = waitset
         .attach_notification(&listener)
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let mut c = Collector::new(a);
+    let mut c = Collector::new(&a.params);
     loop {
         while let Some(s) = subscriber.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
             let now = now_ns();
@@ -590,8 +503,8 @@ fn uds_tx(a: &PeerArgs) -> Result<()> {
             Err(e) => return Err(e).context("cannot connect to the receiver"),
         }
     };
-    let mut buf = vec![0u8; a.bytes];
-    for (i, pause) in schedule(a) {
+    let mut buf = vec![0u8; a.params.bytes];
+    for (i, pause) in a.params.schedule() {
         if !pause.is_zero() {
             std::thread::sleep(pause);
         }
@@ -609,8 +522,8 @@ fn uds_rx(a: &PeerArgs) -> Result<PeerResult> {
     let _ = std::fs::remove_file(&a.endpoint);
     let listener = std::os::unix::net::UnixListener::bind(&a.endpoint)?;
     let (mut sock, _) = listener.accept()?;
-    let mut buf = vec![0u8; a.bytes];
-    let mut c = Collector::new(a);
+    let mut buf = vec![0u8; a.params.bytes];
+    let mut c = Collector::new(&a.params);
     loop {
         let mut head = [0u8; 16];
         sock.read_exact(&mut head)?;

@@ -60,7 +60,8 @@ struct Report {
     remote_hop_1mib: Vec<Hop>,
 }
 
-fn free_port() -> Result<u16> {
+/// A TCP port on loopback that nothing listens on now.
+pub fn free_port() -> Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port())

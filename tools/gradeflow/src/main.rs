@@ -3,6 +3,7 @@
 mod bench;
 mod bench_bridge;
 mod bench_dora;
+mod bench_table;
 mod eval;
 mod fake_dca1000;
 mod monitor;

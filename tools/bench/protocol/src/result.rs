@@ -1,0 +1,20 @@
+//! What a receiver reports.
+
+use serde::{Deserialize, Serialize};
+
+/// A receiver's measurement of one turn, printed as one JSON line.
+#[derive(Serialize, Deserialize, Debug)]
+pub struct PeerResult {
+    /// One-way latency of each timed message, in ns.
+    pub latencies_ns: Vec<u64>,
+    /// Messages per second over the burst.
+    pub burst_msgs_per_s: f64,
+}
+
+impl PeerResult {
+    /// Print it on stdout, where the bench reads it.
+    pub fn emit(&self) -> serde_json::Result<()> {
+        println!("{}", serde_json::to_string(self)?);
+        Ok(())
+    }
+}
