@@ -21,6 +21,10 @@ pub struct Record {
     p99_us: f64,
     max_us: f64,
     msgs_per_s: f64,
+    /// Messages that never arrived, over all rounds.
+    lost: u64,
+    /// Messages sent, over all rounds.
+    sent: u64,
 }
 
 /// What a table run measures.
@@ -58,22 +62,30 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
     let mut records = vec![];
     for &bytes in plan.sizes {
         let p = turn(bytes, per_round);
-        let mut pooled: Vec<(Vec<u64>, Vec<f64>)> = vec![Default::default(); plan.transports.len()];
+        let mut pooled: Vec<Pool> = vec![Default::default(); plan.transports.len()];
         for round in 0..plan.rounds {
             for (i, &t) in plan.transports.iter().enumerate() {
                 let tag = format!("{}-{}-{bytes}-{round}", std::process::id(), t.name());
                 let result = measure(t, &p, peers, &dir, &tag)
                     .with_context(|| format!("{} at {bytes} bytes", t.name()))?;
-                pooled[i].0.extend(result.latencies_ns);
-                pooled[i].1.push(result.burst_msgs_per_s);
+                pooled[i].lat.extend(result.latencies_ns);
+                pooled[i].bursts.push(result.burst_msgs_per_s);
+                pooled[i].lost += result.lost;
+                pooled[i].sent += p.total();
             }
         }
-        for (&t, (lat, bursts)) in plan.transports.iter().zip(pooled) {
-            let r = record(t, bytes, lat, bursts)?;
+        for (&t, pool) in plan.transports.iter().zip(pooled) {
+            let r = record(t, bytes, pool)?;
             println!(
                 "{:<14} {:>10} {:>9.1} {:>9.1} {:>9.1} {:>11.0}",
                 r.transport, r.bytes, r.p50_us, r.p99_us, r.max_us, r.msgs_per_s
             );
+            if r.lost > 0 {
+                println!(
+                    "{:>14} {} lost {} of {} messages",
+                    "", r.transport, r.lost, r.sent
+                );
+            }
             records.push(r);
         }
         print_ratios(&records, bytes);
@@ -143,8 +155,23 @@ fn print_ratios(records: &[Record], bytes: usize) {
     }
 }
 
+/// One transport's turns at one size, pooled.
+#[derive(Clone, Default)]
+struct Pool {
+    lat: Vec<u64>,
+    bursts: Vec<f64>,
+    lost: u64,
+    sent: u64,
+}
+
 /// Latency quantiles of the pooled samples; throughput is the median round's burst.
-fn record(t: Transport, bytes: usize, mut lat: Vec<u64>, mut bursts: Vec<f64>) -> Result<Record> {
+fn record(t: Transport, bytes: usize, pool: Pool) -> Result<Record> {
+    let Pool {
+        mut lat,
+        mut bursts,
+        lost,
+        sent,
+    } = pool;
     if lat.is_empty() {
         bail!("{} at {bytes} bytes: no messages received", t.name());
     }
@@ -158,5 +185,7 @@ fn record(t: Transport, bytes: usize, mut lat: Vec<u64>, mut bursts: Vec<f64>) -
         p99_us: q(0.99),
         max_us: *lat.last().expect("non-empty") as f64 / 1e3,
         msgs_per_s: bursts[bursts.len() / 2],
+        lost,
+        sent,
     })
 }

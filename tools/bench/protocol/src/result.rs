@@ -9,6 +9,10 @@ pub struct PeerResult {
     pub latencies_ns: Vec<u64>,
     /// Messages per second over the burst.
     pub burst_msgs_per_s: f64,
+    /// Messages of the turn that never arrived: 0 for a lossless transport; dora-rs drops
+    /// some of a long burst of small messages.
+    #[serde(default)]
+    pub lost: u64,
 }
 
 impl PeerResult {

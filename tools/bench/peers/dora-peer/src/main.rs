@@ -62,8 +62,10 @@ fn rx(p: &PeerParams, result: &std::path::Path) -> Result<()> {
     let mut c = Collector::new(p);
     let mut seen = 0u64;
     let why = loop {
+        // The stream ends once the sender has exited: dora dropped the messages not seen
+        // (it does in long bursts of small ones); the result counts them as lost.
         let Some(event) = events.recv_timeout(SILENCE) else {
-            break Some(format!("the event stream ended after {seen} messages"));
+            break None;
         };
         let now = now_ns();
         match event {
@@ -88,13 +90,12 @@ fn rx(p: &PeerParams, result: &std::path::Path) -> Result<()> {
             _ => {}
         }
     };
-    let lost = p.total() - seen;
     let out = c.finish();
     let tmp = result.with_extension("tmp");
     std::fs::write(&tmp, serde_json::to_vec(&out)?)?;
     std::fs::rename(&tmp, result)?;
     match why {
-        Some(why) => bail!("{why}; {lost} of {} lost", p.total()),
+        Some(why) => bail!("{why}; {} of {} lost", out.lost, p.total()),
         None => Ok(()),
     }
 }
