@@ -36,6 +36,8 @@
 //!   an `Option<PathBuf>` defaults to empty, which reads as `None`.
 //! - `path, need_not_exist`: the same for a file that need not exist when the graph is
 //!   checked (one the node writes, a FIFO made later); its contract kind is `string`.
+//! - `flatten`, alone: the field is another param struct, whose params are this struct's
+//!   too (a set several nodes share, such as `gradeflow_onnx::BackendParams`).
 //!
 //! The node's graph entry was checked against the contract (kinds, ranges, files) before
 //! the struct is read, so reading fails only where a value does not fit the field's type
@@ -254,6 +256,36 @@ mod tests {
         bias: f64,
         #[param(default = 0.32)]
         beta: f32,
+    }
+
+    /// Params shared by several nodes, flattened into each.
+    #[derive(Params, Debug)]
+    struct Shared {
+        /// how it runs
+        #[param(default = "a", one_of = ["a", "b"])]
+        how: String,
+    }
+
+    #[derive(Params, Debug)]
+    struct WithShared {
+        #[param(default = 1)]
+        first: u32,
+        #[param(flatten)]
+        shared: Shared,
+        #[param(default = 2)]
+        last: u32,
+    }
+
+    #[test]
+    fn a_flattened_struct_adds_its_params_in_place_and_reads_them() {
+        let c = Contract::new("demo", "").params::<WithShared>();
+        let names: Vec<&str> = c.params.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(names, ["first", "how", "last"]);
+        assert_eq!(c.find_param("how").expect("how").one_of, ["a", "b"]);
+        let (_dir, graph) = graph("how = \"b\"\nlast = 5");
+        let spec = graph.node("n").expect("node n");
+        let p: WithShared = NodeEntry::new(&graph, spec, &c).params().expect("read");
+        assert_eq!((p.first, p.shared.how.as_str(), p.last), (1, "b", 5));
     }
 
     fn graph(params: &str) -> (tempfile::TempDir, Graph) {

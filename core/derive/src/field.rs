@@ -5,8 +5,8 @@ use syn::spanned::Spanned;
 use syn::{Attribute, Expr, Lit, LitStr, Meta, Type};
 
 /// What the attribute accepts, for the message that refuses anything else.
-const KEYS: &str =
-    "default, min, max, above, below, allow_non_finite, one_of, help, name, path, need_not_exist";
+const KEYS: &str = "default, min, max, above, below, allow_non_finite, one_of, help, name, path, \
+                    need_not_exist, flatten";
 
 /// How a field's value reaches the node.
 pub enum Reading {
@@ -37,6 +37,9 @@ pub struct Field {
     pub one_of: Option<Expr>,
     pub help: String,
     pub reading: Reading,
+    /// `#[param(flatten)]`: the field is another param struct whose params are this
+    /// struct's too, so a set of params several nodes share is declared once.
+    pub flatten: bool,
 }
 
 impl Field {
@@ -55,6 +58,7 @@ impl Field {
             one_of: None,
             help: doc_text(&field.attrs),
             reading: Reading::Value,
+            flatten: false,
         };
         let (mut path, mut need_not_exist) = (false, false);
         for attr in field.attrs.iter().filter(|a| a.path().is_ident("param")) {
@@ -83,12 +87,36 @@ impl Field {
                     "name" => parsed.name = meta.value()?.parse()?,
                     "path" => path = true,
                     "need_not_exist" => need_not_exist = true,
+                    "flatten" => parsed.flatten = true,
                     _ => {
                         return Err(meta.error(format!("unknown param attribute; expected {KEYS}")));
                     }
                 }
                 Ok(())
             })?;
+        }
+        if parsed.flatten {
+            // The flattened struct declares its own params; nothing here may reshape them.
+            let only = field
+                .attrs
+                .iter()
+                .filter(|a| a.path().is_ident("param"))
+                .count()
+                == 1
+                && !path
+                && !need_not_exist
+                && parsed.default.is_none()
+                && parsed.bounds.is_empty()
+                && parsed.one_of.is_none()
+                && !parsed.allow_non_finite
+                && parsed.name.value() == parsed.ident.unraw().to_string();
+            if !only {
+                return Err(syn::Error::new(
+                    parsed.ident.span(),
+                    "#[param(flatten)] takes no other param attribute: the flattened struct declares its params",
+                ));
+            }
+            return Ok(parsed);
         }
         parsed.reading = match (path, need_not_exist) {
             (false, false) => Reading::Value,

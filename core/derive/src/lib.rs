@@ -16,8 +16,8 @@ use syn::{Data, DeriveInput, Fields, parse_macro_input};
 /// Derive `gradeflow_core::params::Params` for a struct with named fields: one param per field,
 /// shaped by its `#[param(...)]` attribute (`default`, `min`, `max`, `above`, `below`,
 /// `allow_non_finite`, `one_of`, `path`, `need_not_exist`, `name`, `help`), its help taken from
-/// the doc comment. An unknown attribute, or a struct without named fields, is a compile
-/// error at its span. See `gradeflow_core::params` for what each attribute means.
+/// the doc comment; a `#[param(flatten)]` field is a param struct whose params are added. An
+/// unknown attribute, or a struct without named fields, is a compile error at its span. See `gradeflow_core::params` for what each attribute means.
 #[proc_macro_derive(Params, attributes(param))]
 pub fn derive_params(input: TokenStream) -> TokenStream {
     let input = parse_macro_input!(input as DeriveInput);
@@ -48,7 +48,9 @@ fn expand(input: &DeriveInput) -> syn::Result<proc_macro2::TokenStream> {
             // A bound is written as the field's number (`0`, `1.5`) and stored as an f64.
             #[allow(clippy::unnecessary_cast)]
             fn contracts() -> ::std::vec::Vec<::gradeflow_core::contract::ParamContract> {
-                ::std::vec![#(#contracts),*]
+                <[::std::vec::Vec<::gradeflow_core::contract::ParamContract>]>::concat(&[
+                    #(#contracts),*
+                ])
             }
 
             fn read(
@@ -67,10 +69,14 @@ fn not_named(input: &DeriveInput) -> syn::Error {
     )
 }
 
-/// The field's `ParamContract`, built by the helpers in `gradeflow_core::params::derive`.
+/// The field's `ParamContract`s (one, or a flattened struct's), built by the helpers in
+/// `gradeflow_core::params::derive`.
 fn contract(f: &Field) -> proc_macro2::TokenStream {
     let (ty, name, help) = (&f.ty, &f.name, &f.help);
     let helpers = quote!(::gradeflow_core::params::derive);
+    if f.flatten {
+        return quote!(<#ty as ::gradeflow_core::params::Params>::contracts());
+    }
     let default_type = match f.reading {
         Reading::Value => quote!(<#ty as ::gradeflow_core::params::ParamType>::Default),
         Reading::Path | Reading::PathNeedNotExist => quote!(&'static str),
@@ -100,13 +106,16 @@ fn contract(f: &Field) -> proc_macro2::TokenStream {
         }
         None => declared,
     };
-    quote!(#declared #(#bounds)* #non_finite .help(#help))
+    quote!(::std::vec![#declared #(#bounds)* #non_finite .help(#help)])
 }
 
 /// The field's value, read from the node's graph entry.
 fn read(f: &Field) -> proc_macro2::TokenStream {
     let (ident, ty, name) = (&f.ident, &f.ty, &f.name);
     let helpers = quote!(::gradeflow_core::params::derive);
+    if f.flatten {
+        return quote!(#ident: <#ty as ::gradeflow_core::params::Params>::read(entry)?);
+    }
     match f.reading {
         Reading::Value => quote!(#ident: #helpers::read::<#ty>(entry, #name)?),
         Reading::Path | Reading::PathNeedNotExist => {
