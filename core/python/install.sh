@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Build the gradeflow Python package (an abi3 wheel, with maturin) and install it, with
-# numpy and the test tools, into the virtual environment VENV (default: .venv at the
-# repository root), created if absent. Python nodes then run with `python = ".venv/bin/python"`
+# numpy, the test tools and onnxruntime, into the virtual environment VENV (default: .venv at
+# the repository root), created if absent. onnxruntime is the learned nodes' optional backend:
+# the tests load its shared library from the wheel (docs/models.md, "Backends"); 1.31 is the
+# API the workspace's ort crate (2.0.0-rc.15) is written against. Python nodes then run with `python = ".venv/bin/python"`
 # or GRADEFLOW_PYTHON=.venv/bin/python.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -9,7 +11,7 @@ venv="${1:-$root/.venv}"
 python="${PYTHON:-python3}"
 [[ -x "$venv/bin/python" ]] || "$python" -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    "maturin>=1.9,<2" "numpy>=1.24" "pytest>=8"
+    "maturin>=1.9,<2" "numpy>=1.24" "pytest>=8" "onnxruntime==1.31.1"
 # The workspace's target directory: the package shares its build of gradeflow-core.
 export CARGO_TARGET_DIR="$root/target"
 rm -rf "$root/target/wheels"

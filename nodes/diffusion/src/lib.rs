@@ -15,7 +15,7 @@ pub mod scheduler;
 
 pub use node::{contract, run, validate};
 
-use gradeflow_onnx::{Model, ModelFile, OnnxError, TensorSpec};
+use gradeflow_onnx::{Backend, Model, ModelFile, OnnxError, TensorSpec};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use scheduler::{Ddim, SchedulerConfig, SchedulerError};
@@ -203,12 +203,12 @@ impl CheckedModels {
         })
     }
 
-    /// Optimise the models to run.
-    pub fn into_runnable(self) -> Result<DepthDiffusion, DiffusionError> {
+    /// Make the models runnable on `backend`.
+    pub fn into_runnable(self, backend: &Backend) -> Result<DepthDiffusion, DiffusionError> {
         Ok(Diffusion {
-            encoder: self.encoder.into_model()?,
-            decoder: self.decoder.into_model()?,
-            unet: self.unet.into_model()?,
+            encoder: self.encoder.into_model(backend)?,
+            decoder: self.decoder.into_model(backend)?,
+            unet: self.unet.into_model(backend)?,
             ddim: self.ddim,
             normalization: self.normalization,
             depth: self.depth,
@@ -244,9 +244,14 @@ impl<M> Diffusion<M> {
 }
 
 impl DepthDiffusion {
-    /// Read the models, check them against each other and the contract, and optimise them.
-    pub fn load(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
-        CheckedModels::read(files, steps)?.into_runnable()
+    /// Read the models, check them against each other and the contract, and make them
+    /// runnable on `backend`.
+    pub fn load(
+        files: &ModelFiles,
+        steps: usize,
+        backend: &Backend,
+    ) -> Result<Self, DiffusionError> {
+        CheckedModels::read(files, steps)?.into_runnable(backend)
     }
 
     /// Refine `radar_depth` (metres, `[H, W]`) into `out` (metres). `guidance` is the packed

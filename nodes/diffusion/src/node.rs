@@ -6,6 +6,7 @@
 use crate::scheduler::SchedulerError;
 use crate::{CheckedModels, DiffusionError, ModelFiles};
 use gradeflow_core::prelude::*;
+use gradeflow_onnx::{Backend, BackendParams};
 use std::path::PathBuf;
 
 /// The node's params.
@@ -21,6 +22,9 @@ pub struct DiffusionParams {
     /// noise seed; each frame draws from (seed, frame id)
     #[param(min = 0.0, default = 0)]
     pub seed: u64,
+    /// The runtime the models run on (`backend`, …).
+    #[param(flatten)]
+    pub runtime: BackendParams,
 }
 
 /// What the node accepts and produces.
@@ -44,11 +48,13 @@ pub fn contract() -> Contract {
     .output(PortContract::new("depth").same_as("radar_depth"))
 }
 
-/// The model directory read and checked, with the steps and seed it runs with.
+/// The model directory read and checked, with the steps and seed it runs with and the
+/// backend it runs on.
 pub struct Validated {
     models: CheckedModels,
     steps: usize,
     seed: u64,
+    backend: Backend,
 }
 
 /// Read the model directory and check it against the contract and the graph's ports. The
@@ -59,6 +65,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
         models: dir,
         steps,
         seed,
+        runtime,
     } = entry.params()?;
     let models = CheckedModels::read(&ModelFiles::in_dir(&dir), steps).map_err(|e| match e {
         DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
@@ -79,6 +86,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
         models,
         steps,
         seed,
+        backend: runtime.resolve()?,
     })
 }
 
@@ -96,9 +104,10 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         models,
         steps,
         seed,
+        backend,
     } = validated;
     let mut diffusion = models
-        .into_runnable()
+        .into_runnable(&backend)
         .context(ErrorKind::Model, "cannot optimise the diffusion models")?;
     let [h, w] = diffusion.depth_shape();
     let guided = ctx.upstream("guidance").is_some();

@@ -11,6 +11,7 @@ use gradeflow_diffusion::node::frame_seed;
 use gradeflow_diffusion::{
     DepthDiffusion, DepthNormalization, ModelFiles, contract, run, validate,
 };
+use gradeflow_onnx::Backend;
 use gradeflow_onnx::parity::read_npy;
 use std::path::{Path, PathBuf};
 
@@ -91,7 +92,7 @@ fn radar_only_frames_are_refined_with_their_own_seed_inside_the_depth_range() ->
     let out = ran.frames("depth")?;
     assert_eq!(out.len(), 2);
     // The node's defaults: the shipped models, 8 steps.
-    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8).unwrap();
+    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, &Backend::Tract).unwrap();
     let range = DepthNormalization::from_file(&models().join("depth_normalization.json")).unwrap();
     for (frame, id) in out.iter().zip([3, 4]) {
         // Not guided, so never degraded for want of guidance.
@@ -115,7 +116,7 @@ fn radar_only_frames_are_refined_with_their_own_seed_inside_the_depth_range() ->
 
 #[test]
 fn guidance_steers_a_frame_and_a_frame_without_it_is_radar_only_and_degraded() -> Result<()> {
-    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 2).unwrap();
+    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 2, &Backend::Tract).unwrap();
     let radar = radar_depth();
     let g = guidance(&d);
     // As in graph.toml: a camera frame that never comes leaves a partial set.

@@ -4,7 +4,7 @@
 //! repeated over the three channels. With no network configured, LPIPS is absent from the
 //! results — never estimated.
 
-use gradeflow_onnx::{Model, ModelFile, OnnxError};
+use gradeflow_onnx::{Backend, Model, ModelFile, OnnxError};
 use std::path::Path;
 
 /// The network, read and checked (`M` = [`ModelFile`], what `gradeflow check` asks) or
@@ -50,10 +50,11 @@ impl Lpips<ModelFile> {
         })
     }
 
-    /// Optimise the network to run.
+    /// Optimise the network to run (on tract: it scores offline-sized frames in the
+    /// metrics node, not one of the learned nodes the backend params choose for).
     pub fn into_runnable(self) -> Result<Lpips, OnnxError> {
         Ok(Lpips {
-            model: self.model.into_model()?,
+            model: self.model.into_model(&Backend::Tract)?,
             size: self.size,
             in0_first: self.in0_first,
         })

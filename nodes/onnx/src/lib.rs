@@ -1,14 +1,21 @@
-//! ONNX models for gradeflow's learned nodes, run on tract.
+//! ONNX models for gradeflow's learned nodes, run on tract or, optionally, onnxruntime.
 //!
 //! A [`ModelFile`] is a model parsed and typed (every input and output gets a concrete name
 //! and shape); nodes check it against their contract with [`Interface::expect_input`] /
 //! [`Interface::expect_output`], in `gradeflow check` (`--validate`) and again at start, so
 //! a model that does not fit the graph is refused before the first frame, naming the file
-//! and the tensor. At start it is then optimised into a runnable [`Model`].
+//! and the tensor. tract's reading is the contract check for both backends, so checking a
+//! graph needs no onnxruntime. At start the file becomes a runnable [`Model`] on the
+//! node's [`Backend`] (its [`BackendParams`]): tract's optimised plan, or an onnxruntime
+//! session on the same file; [`Model::run`] is the same for both.
 
 #![warn(missing_docs)]
 
+mod backend;
+pub mod onnxruntime;
 pub mod parity;
+
+pub use backend::{Backend, BackendParams, LIBRARY_ENV};
 
 use gradeflow_core::contract::{Part, Refusal};
 use std::fmt;
@@ -98,7 +105,13 @@ pub struct ModelFile {
 /// A model ready to run.
 pub struct Model {
     interface: Interface,
-    state: TypedSimpleState,
+    engine: Engine,
+}
+
+/// What runs a [`Model`].
+enum Engine {
+    Tract(TypedSimpleState),
+    OnnxRuntime(onnxruntime::Runner),
 }
 
 impl std::ops::Deref for ModelFile {
@@ -175,29 +188,40 @@ impl ModelFile {
         })
     }
 
-    /// Optimise the model and make it runnable (the slow part of loading).
-    pub fn into_model(self) -> Result<Model, OnnxError> {
-        let state = self
-            .typed
-            .into_optimized()
-            .and_then(|m| m.into_runnable())
-            .and_then(|plan| plan.spawn())
-            .map_err(|e| {
-                self.interface
-                    .error(format!("cannot optimise the model: {e:#}"))
-            })?;
+    /// Make the model runnable on `backend` (the slow part of loading): tract optimises
+    /// the typed model; onnxruntime makes a session from the same file.
+    pub fn into_model(self, backend: &Backend) -> Result<Model, OnnxError> {
+        let engine = match backend {
+            Backend::Tract => self
+                .typed
+                .into_optimized()
+                .and_then(|m| m.into_runnable())
+                .and_then(|plan| plan.spawn())
+                .map(Engine::Tract)
+                .map_err(|e| {
+                    self.interface
+                        .error(format!("cannot optimise the model: {e:#}"))
+                })?,
+            Backend::OnnxRuntime(runtime) => runtime
+                .session(&self.interface.path)
+                .map(|s| Engine::OnnxRuntime(onnxruntime::Runner(s)))
+                .map_err(|e| {
+                    self.interface
+                        .error(format!("onnxruntime cannot load the model: {e}"))
+                })?,
+        };
         Ok(Model {
             interface: self.interface,
-            state,
+            engine,
         })
     }
 }
 
 impl Model {
-    /// Read, type and optimise an ONNX file ([`ModelFile::read`], then
+    /// Read, type and make runnable an ONNX file ([`ModelFile::read`], then
     /// [`ModelFile::into_model`]).
-    pub fn load(path: &Path) -> Result<Model, OnnxError> {
-        ModelFile::read(path)?.into_model()
+    pub fn load(path: &Path, backend: &Backend) -> Result<Model, OnnxError> {
+        ModelFile::read(path)?.into_model(backend)
     }
 }
 
@@ -295,22 +319,35 @@ impl Model {
                 self.inputs.len()
             )));
         }
-        let mut feed = TVec::new();
-        for (spec, data) in self.inputs.iter().zip(inputs) {
-            let t = Tensor::from_shape(&spec.shape, data)
-                .map_err(|e| self.error(format!("input {spec}: {e}")))?;
-            feed.push(t.into_tvalue());
+        let interface = &self.interface;
+        match &mut self.engine {
+            Engine::Tract(state) => run_tract(interface, state, inputs),
+            Engine::OnnxRuntime(runner) => runner
+                .run(&interface.inputs, inputs, &interface.outputs)
+                .map_err(|e| interface.error(e)),
         }
-        let out = self
-            .state
-            .run(feed)
-            .map_err(|e| self.error(format!("inference failed: {e:#}")))?;
-        out.iter()
-            .map(|t| {
-                t.to_plain_array_view::<f32>()
-                    .map(|v| v.iter().copied().collect())
-                    .map_err(|e| self.error(format!("output: {e}")))
-            })
-            .collect()
     }
+}
+
+fn run_tract(
+    interface: &Interface,
+    state: &mut TypedSimpleState,
+    inputs: &[&[f32]],
+) -> Result<Vec<Vec<f32>>, OnnxError> {
+    let mut feed = TVec::new();
+    for (spec, data) in interface.inputs.iter().zip(inputs) {
+        let t = Tensor::from_shape(&spec.shape, data)
+            .map_err(|e| interface.error(format!("input {spec}: {e}")))?;
+        feed.push(t.into_tvalue());
+    }
+    let out = state
+        .run(feed)
+        .map_err(|e| interface.error(format!("inference failed: {e:#}")))?;
+    out.iter()
+        .map(|t| {
+            t.to_plain_array_view::<f32>()
+                .map(|v| v.iter().copied().collect())
+                .map_err(|e| interface.error(format!("output: {e}")))
+        })
+        .collect()
 }

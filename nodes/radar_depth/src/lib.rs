@@ -10,7 +10,7 @@
 #![warn(missing_docs)]
 
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::ModelFile;
+use gradeflow_onnx::{Backend, BackendParams, ModelFile};
 use std::path::PathBuf;
 
 /// The node's params.
@@ -19,6 +19,9 @@ pub struct RadarDepthParams {
     /// ONNX model: `spectrum` [1, D, E, A, R, 2] → `depth` [1, 1, H, W] in metres
     #[param(path, default = "models/grade-sim/radar_depth.onnx")]
     pub model: PathBuf,
+    /// The runtime the model runs on (`backend`, …).
+    #[param(flatten)]
+    pub runtime: BackendParams,
 }
 
 /// What the node accepts and produces.
@@ -37,16 +40,17 @@ pub fn contract() -> Contract {
 }
 
 /// The `model` param's file, read and checked against the contract and the graph's ports,
-/// with the `[H, W]` of the depth it makes. Not yet optimised: checking is all
-/// `gradeflow check` needs.
+/// with the `[H, W]` of the depth it makes and the backend to run it on. Not yet optimised:
+/// checking is all `gradeflow check` needs.
 pub struct CheckedModel {
     file: ModelFile,
     shape: Vec<u64>,
+    backend: Backend,
 }
 
 /// Read the `model` param's file and check it against the contract and the graph's
-/// ports; refusals name the key at fault (`params.model`, `inputs.spectrum`,
-/// `outputs.depth`).
+/// ports, and find the backend; refusals name the key at fault (`params.model`,
+/// `params.onnxruntime_library`, `inputs.spectrum`, `outputs.depth`).
 pub fn validate(entry: &NodeEntry) -> Result<CheckedModel, Refusal> {
     let p: RadarDepthParams = entry.params()?;
     let file = ModelFile::read(&p.model).map_err(|e| e.refusal("model"))?;
@@ -59,14 +63,23 @@ pub fn validate(entry: &NodeEntry) -> Result<CheckedModel, Refusal> {
     entry.expect_input_shape("spectrum", &input.shape[1..])?;
     entry.expect_output_shape("depth", &output.shape[2..])?;
     let shape = output.shape[2..].iter().map(|&d| d as u64).collect();
-    Ok(CheckedModel { file, shape })
+    let backend = p.runtime.resolve()?;
+    Ok(CheckedModel {
+        file,
+        shape,
+        backend,
+    })
 }
 
 /// Optimise the checked model, then turn every spectrum into depth until `spectrum` ends.
 /// A frame whose depth is not finite everywhere is published flagged `DEGRADED`.
 pub fn run(ctx: &mut NodeContext, model: CheckedModel) -> Result<()> {
-    let CheckedModel { file, shape } = model;
-    let mut model = file.into_model()?;
+    let CheckedModel {
+        file,
+        shape,
+        backend,
+    } = model;
+    let mut model = file.into_model(&backend)?;
     let out = ctx.output("depth")?;
     let mut inputs = ctx.inputs()?;
     let mut non_finite_frames = 0u64;

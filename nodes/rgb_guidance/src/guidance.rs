@@ -6,7 +6,7 @@
 
 use crate::{read_rgb_model, rgb_input, rgb_to_chw};
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::ModelFile;
+use gradeflow_onnx::{Backend, BackendParams, ModelFile};
 use std::path::PathBuf;
 
 /// The node's params.
@@ -15,6 +15,9 @@ pub struct RgbGuidanceParams {
     /// ONNX model: `rgb` [1, 3, H, W] in [0, 1] → `guidance_*` tensors
     #[param(path, default = "models/grade-sim/rgb_guidance.onnx")]
     pub model: PathBuf,
+    /// The runtime the model runs on (`backend`, …).
+    #[param(flatten)]
+    pub runtime: BackendParams,
 }
 
 /// What the node accepts and produces.
@@ -32,12 +35,13 @@ pub fn contract() -> Contract {
     )
 }
 
-/// The model, read and checked, with its image size `[H, W]` and the values `K` of the
-/// packed `features`.
+/// The model, read and checked, with its image size `[H, W]`, the values `K` of the
+/// packed `features` and the backend to run it on.
 pub struct CheckedModel {
     file: ModelFile,
     size: [usize; 2],
     k: usize,
+    backend: Backend,
 }
 
 /// Read the model and check it against the contract, with its image size and the values
@@ -58,7 +62,13 @@ pub fn validate(entry: &NodeEntry) -> Result<CheckedModel, Refusal> {
     let k: usize = file.outputs().iter().map(|o| o.len()).sum();
     entry.expect_output_shape("features", &[k])?;
     entry.packs_output("features", file.outputs().iter().map(Part::from).collect());
-    Ok(CheckedModel { file, size, k })
+    let backend = p.runtime.resolve()?;
+    Ok(CheckedModel {
+        file,
+        size,
+        k,
+        backend,
+    })
 }
 
 /// Optimise the checked model, then publish every image's residuals, packed in the model's
@@ -68,8 +78,9 @@ pub fn run(ctx: &mut NodeContext, model: CheckedModel) -> Result<()> {
         file,
         size: [h, w],
         k,
+        backend,
     } = model;
-    let mut model = file.into_model()?;
+    let mut model = file.into_model(&backend)?;
     let out = ctx.output("features")?;
     let mut inputs = ctx.inputs()?;
     let mut chw = vec![0.0f32; 3 * h * w];

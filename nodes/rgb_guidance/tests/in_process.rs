@@ -5,8 +5,8 @@
 use gradeflow_core::error::ExitClass;
 use gradeflow_core::prelude::*;
 use gradeflow_core::testing::{NodeTest, Run, fixed};
-use gradeflow_onnx::Model;
 use gradeflow_onnx::parity::read_npy;
+use gradeflow_onnx::{Backend, Model};
 use gradeflow_rgb_guidance::{depth, guidance};
 use std::path::{Path, PathBuf};
 
@@ -57,7 +57,7 @@ fn direct(model: &str, image: &[u8]) -> Vec<Vec<f32>> {
             planes[c * H * W + i] = f32::from(px[c]) / 255.0;
         }
     }
-    let mut m = Model::load(&models(model)).unwrap();
+    let mut m = Model::load(&models(model), &Backend::Tract).unwrap();
     m.run(&[&planes]).unwrap()
 }
 
@@ -118,7 +118,10 @@ fn guidance_packs_the_models_residuals_in_its_output_order() -> Result<()> {
     // rounding the image to 8 bits (at most 1/510 per pixel) moves it.
     let got = out[0].as_slice::<f32>()?;
     let mut offset = 0;
-    for spec in Model::load(&models("rgb_guidance.onnx")).unwrap().outputs() {
+    for spec in Model::load(&models("rgb_guidance.onnx"), &Backend::Tract)
+        .unwrap()
+        .outputs()
+    {
         let name = &spec.name;
         let want =
             read_npy(&models("parity/rgb_guidance").join(format!("out.{name}.npy"))).unwrap();
