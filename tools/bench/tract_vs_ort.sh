@@ -12,5 +12,5 @@ models=${1:-models/grade-sim}
 runs=${2:-200}
 # --workspace: the same feature set as the workspace build, so nothing is rebuilt for it
 cargo build --release -q --workspace --example time_models
-echo "machine: $(uname -n), $(nproc) CPUs ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)); load:$(uptime | sed 's/.*load average://')"
+echo "machine: $(uname -n), $(grep -c ^processor /proc/cpuinfo) CPUs ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)); load:$(uptime | sed 's/.*load average://')"
 target/release/examples/time_models "$models" "$runs" ${3:+"$3"}

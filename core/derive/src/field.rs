@@ -109,7 +109,7 @@ impl Field {
                 && parsed.bounds.is_empty()
                 && parsed.one_of.is_none()
                 && !parsed.allow_non_finite
-                && parsed.name.value() == parsed.ident.unraw().to_string();
+                && parsed.ident.unraw() == parsed.name.value();
             if !only {
                 return Err(syn::Error::new(
                     parsed.ident.span(),
