@@ -61,6 +61,22 @@ pub fn python() -> PathBuf {
 }
 
 /// A count of a run summary or a report, panicking when it is not a non-negative integer.
+/// How many of the frame ids `0..frames` the metrics node of `graph` (a graph file's text)
+/// scores: the multiples of its `score_every` param (1 when the param is absent).
+pub fn scored_by_metrics(graph: &str, frames: u64) -> u64 {
+    let doc: toml::Table = graph.parse().expect("graph TOML");
+    let every = doc["node"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .find(|n| n["id"].as_str() == Some("metrics"))
+        .and_then(|n| n.get("params")?.get("score_every"))
+        .map_or(1, |v| {
+            v.as_integer().expect("score_every is an integer") as u64
+        });
+    (0..frames).filter(|f| f % every == 0).count() as u64
+}
+
 pub fn count(v: &serde_json::Value) -> u64 {
     v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
 }

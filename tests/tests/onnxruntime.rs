@@ -50,8 +50,19 @@ fn the_default_graph_on_onnxruntime_delivers_every_frame() {
     );
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
-    for id in ["radar_depth", "rgb_guidance", "diffusion", "metrics"] {
-        assert_eq!(count(&node(&summary, id)["frames"]), 10, "{id}: {summary}");
+    // metrics publishes a document per scored frame.
+    let scored = scored_by_metrics(&text, 10);
+    for (id, frames) in [
+        ("radar_depth", 10),
+        ("rgb_guidance", 10),
+        ("diffusion", 10),
+        ("metrics", scored),
+    ] {
+        assert_eq!(
+            count(&node(&summary, id)["frames"]),
+            frames,
+            "{id}: {summary}"
+        );
         assert_eq!(count(&node(&summary, id)["dropped"]), 0, "{id}: {summary}");
     }
 }

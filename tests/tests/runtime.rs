@@ -643,7 +643,7 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     let text = text
         .replace("name = \"default\"", "name = \"{name}\"")
         .replace("\"models/", &format!("\"{}/models/", root.display()));
-    // The metrics node writes its report here; it scores the frames its params say.
+    // The metrics node writes its report here.
     let mut doc: toml::Table = text.parse().unwrap();
     let metrics_params = doc["node"]
         .as_array_mut()
@@ -657,9 +657,6 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
         .or_insert_with(|| toml::Table::new().into())
         .as_table_mut()
         .unwrap();
-    let score_every = metrics_params
-        .get("score_every")
-        .map_or(1, |v| v.as_integer().unwrap() as u64);
     metrics_params.insert("report".into(), "{dir}/metrics.json".into());
     let text = toml::to_string(&doc).unwrap();
     let graph = s.graph(&text);
@@ -671,7 +668,7 @@ fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     );
     let summary = s.json("summary.json");
     assert_eq!(summary["outcome"], "completed", "{summary}");
-    let scored = (0..20).filter(|f| f % score_every == 0).count() as u64;
+    let scored = scored_by_metrics(&text, 20);
     for id in [
         "radar",
         "camera",
