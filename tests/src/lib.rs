@@ -60,7 +60,6 @@ pub fn python() -> PathBuf {
     path
 }
 
-/// A count of a run summary or a report, panicking when it is not a non-negative integer.
 /// How many of the frame ids `0..frames` the metrics node of `graph` (a graph file's text)
 /// scores: the multiples of its `score_every` param (1 when the param is absent).
 pub fn scored_by_metrics(graph: &str, frames: u64) -> u64 {
@@ -77,6 +76,7 @@ pub fn scored_by_metrics(graph: &str, frames: u64) -> u64 {
     (0..frames).filter(|f| f % every == 0).count() as u64
 }
 
+/// A count of a run summary or a report, panicking when it is not a non-negative integer.
 pub fn count(v: &serde_json::Value) -> u64 {
     v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
 }
