@@ -60,6 +60,24 @@ pub fn python() -> PathBuf {
     path
 }
 
+/// The shipped default graph (`graph.toml`) as a test graph: named `{name}` for
+/// [`Scratch::graph`], its models found from the repository root.
+pub fn default_graph() -> String {
+    let root = repo_root();
+    let text = std::fs::read_to_string(root.join("graph.toml")).expect("graph.toml");
+    assert!(
+        text.contains("name = \"default\""),
+        "graph.toml's name changed"
+    );
+    text.replace("name = \"default\"", "name = \"{name}\"")
+        .replace("\"models/", &format!("\"{}/models/", root.display()))
+}
+
+/// Node `id`'s entry in a run summary.
+pub fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
+    &summary["nodes"][id]
+}
+
 /// How many of the frame ids `0..frames` the metrics node of `graph` (a graph file's text)
 /// scores: the multiples of its `score_every` param (1 when the param is absent).
 pub fn scored_by_metrics(graph: &str, frames: u64) -> u64 {

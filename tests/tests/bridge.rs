@@ -29,10 +29,6 @@ fn host_log(s: &Scratch, host: &str) -> String {
     std::fs::read_to_string(s.path(&format!("{host}.log"))).unwrap_or_default()
 }
 
-fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
-    &summary["nodes"][id]
-}
-
 /// Wait for both supervisors of a split graph to finish, and their logs.
 fn finish_hosts(
     s: &Scratch,

@@ -47,8 +47,7 @@ impl Watched {
 }
 
 fn chaos_graph(s: &Scratch, port: u16) -> PathBuf {
-    let root = repo_root();
-    let text = std::fs::read_to_string(root.join("graph.toml")).unwrap();
+    let text = default_graph();
     // metrics scores every frame here, so that its output rate shows it keeping up after
     // each kill like every other node's, and the end-to-end count below is per frame.
     let sampled = "params = { score_every = 5 }";
@@ -56,10 +55,7 @@ fn chaos_graph(s: &Scratch, port: u16) -> PathBuf {
         text.contains(sampled),
         "graph.toml's metrics params changed: update this test"
     );
-    let text = text
-        .replace("name = \"default\"", "name = \"{name}\"")
-        .replace("\"models/", &format!("\"{}/models/", root.display()))
-        .replace(sampled, "params = { score_every = 1 }");
+    let text = text.replace(sampled, "params = { score_every = 1 }");
     // Every kind of node: sources, single- and multi-input, and two sinks (a bridge serving
     // remote monitors over Zenoh, and a plain one).
     let extra = format!(

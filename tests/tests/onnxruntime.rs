@@ -13,24 +13,16 @@ fn library() -> PathBuf {
     venv_library(&repo_root().join(".venv")).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
-    &summary["nodes"][id]
-}
-
 #[test]
 fn the_default_graph_on_onnxruntime_delivers_every_frame() {
     let _serial = serial();
     let s = Scratch::new("ort-default");
-    let root = repo_root();
-    let text = std::fs::read_to_string(root.join("graph.toml")).unwrap();
     let runtime = format!(
         "backend = \"onnxruntime\", onnxruntime_library = \"{}\"",
         library().display()
     );
     // All three learned nodes on onnxruntime; the rest as shipped.
-    let mut text = text
-        .replace("name = \"default\"", "name = \"{name}\"")
-        .replace("\"models/", &format!("\"{}/models/", root.display()));
+    let mut text = default_graph();
     for params in [
         "radar_depth.onnx\"",
         "rgb_guidance.onnx\"",

@@ -48,13 +48,7 @@ fn frames(path: &std::path::Path, port: &str) -> Vec<(u64, Vec<u8>)> {
 fn replaying_the_default_graphs_sensors_reproduces_its_outputs_bit_exactly() {
     let _serial = serial();
     let s = Scratch::new("record");
-    let root = repo_root();
-    let text_in = std::fs::read_to_string(root.join("graph.toml")).unwrap();
-    let graph = s.graph(
-        &text_in
-            .replace("name = \"default\"", "name = \"{name}\"")
-            .replace("\"models/", &format!("\"{}/models/", root.display())),
-    );
+    let graph = s.graph(&default_graph());
     let graph = graph.to_str().unwrap();
     // The learned nodes run on tract, deterministic on one machine: bit-exact as well.
     let topics = "radar/raw,camera/rgb,camera/depth,camera/intrinsics,camera/smoke,fft/spectrum,\

@@ -5,10 +5,6 @@ use gradeflow_core::transport::{self, ConsumerPort, EdgeConfig};
 use gradeflow_tests::*;
 use std::time::{Duration, Instant};
 
-fn node<'a>(summary: &'a serde_json::Value, id: &str) -> &'a serde_json::Value {
-    &summary["nodes"][id]
-}
-
 #[test]
 fn the_run_summary_breaks_latency_down_by_edge() {
     let _serial = serial();
@@ -637,12 +633,7 @@ fn ipc_bench_measures_all_three_transports() {
 fn the_default_graph_runs_the_whole_pipeline_without_loss() {
     let _serial = serial();
     let s = Scratch::new("default");
-    let root = repo_root();
-    let text = std::fs::read_to_string(root.join("graph.toml")).unwrap();
-    assert!(text.contains("name = \"default\""));
-    let text = text
-        .replace("name = \"default\"", "name = \"{name}\"")
-        .replace("\"models/", &format!("\"{}/models/", root.display()));
+    let text = default_graph();
     // The metrics node writes its report here.
     let mut doc: toml::Table = text.parse().unwrap();
     let metrics_params = doc["node"]
