@@ -3,7 +3,7 @@
 //! Written here rather than taken from a crate because the scene is only axis-aligned
 //! boxes and the crates that do this (bvh, parry3d) bring a whole linear-algebra stack.
 
-use crate::geometry::{Aabb, Ray};
+use crate::geometry::{Aabb, Ray, entered_face};
 use glam::{Vec3, Vec3A};
 
 #[derive(Debug, Clone)]
@@ -149,16 +149,7 @@ impl Bvh {
         }
         let k = best?;
         let (near, _) = self.leaves[k].distances(origin, inv);
-        // The entered face is on the axis whose slab was entered last.
-        let axis = if limit == near.x {
-            0
-        } else if limit == near.y {
-            1
-        } else {
-            2
-        };
-        let mut normal = Vec3::ZERO;
-        normal[axis] = -ray.dir[axis].signum();
+        let normal = entered_face(near.into(), limit, ray.dir);
         Some((limit, normal, self.order[k]))
     }
 }

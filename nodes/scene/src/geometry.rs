@@ -93,18 +93,23 @@ impl Aabb {
         if enter > exit || enter <= 1e-4 || enter >= max_t {
             return None;
         }
-        // The entered face is on the axis whose slab was entered last.
-        let axis = if enter == tmin.x {
-            0
-        } else if enter == tmin.y {
-            1
-        } else {
-            2
-        };
-        let mut normal = Vec3::ZERO;
-        normal[axis] = -ray.dir[axis].signum();
-        Some((enter, normal))
+        Some((enter, entered_face(tmin, enter, ray.dir)))
     }
+}
+
+/// The outward normal of the face a ray entered a box by at distance `enter`, given the
+/// slabs' entry distances `near`: the face is on the axis whose slab was entered last.
+pub(crate) fn entered_face(near: Vec3, enter: f32, dir: Vec3) -> Vec3 {
+    let axis = if enter == near.x {
+        0
+    } else if enter == near.y {
+        1
+    } else {
+        2
+    };
+    let mut normal = Vec3::ZERO;
+    normal[axis] = -dir[axis].signum();
+    normal
 }
 
 #[cfg(test)]
