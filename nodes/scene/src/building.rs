@@ -1,8 +1,9 @@
 //! Building generation from a seed: a corridor along world x with rooms on both sides,
 //! doorways, furniture, in about half the buildings a staircase at one end, people walking,
-//! and the rig's walk.
+//! light sources, and the rig's walk.
 
 use crate::geometry::Aabb;
+use crate::light::{self, Light, Space};
 use crate::{Kind, Material, Object, Pose, Snapshot};
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
@@ -79,6 +80,8 @@ pub struct Building {
     /// Static geometry (walls, floor, ceiling, furniture, stairs); people are added per
     /// [`snapshot`](Self::snapshot).
     pub objects: Vec<Object>,
+    /// Light sources ([`Light`]): ceiling fixtures, exit signs, in some buildings a fire.
+    pub lights: Vec<Light>,
     walkers: Vec<Walker>,
     /// Rig route: waypoints on the floor plan with a look-around yaw offset.
     route: Vec<(Vec3, f32)>,
@@ -233,6 +236,13 @@ impl Building {
         let half = uniform(&mut rng, p.corridor_width) / 2.0;
         let h = uniform(&mut rng, p.ceiling);
         let mut objects = vec![];
+        let mut spaces = vec![Space {
+            interior: Aabb::new(
+                Vec3::new(0.0, -half + WALL / 2.0, 0.0),
+                Vec3::new(length, half - WALL / 2.0, h),
+            ),
+            is_corridor: true,
+        }];
 
         // Rooms along both corridor walls, each with a doorway.
         let mut sides: [Vec<(f32, f32, f32)>; 2] = [vec![], vec![]];
@@ -255,6 +265,14 @@ impl Building {
             wall_x(&mut objects, &mut rng, sign * half, 0.0, length, h, &doors);
             for &(a, b, depth) in rooms {
                 let far = sign * (half + depth);
+                let (near_y, far_y) = (sign * (half + WALL / 2.0), far - sign * WALL / 2.0);
+                spaces.push(Space {
+                    interior: Aabb::new(
+                        Vec3::new(a + WALL / 2.0, near_y, 0.0),
+                        Vec3::new(b - WALL / 2.0, far_y, h),
+                    ),
+                    is_corridor: false,
+                });
                 wall_x(&mut objects, &mut rng, far, a, b, h, &[]);
                 // Partition walls between rooms (along y).
                 push(
@@ -383,6 +401,7 @@ impl Building {
         Building {
             seed,
             objects,
+            lights: light::generate(seed, &spaces, h),
             walkers,
             route,
             params,
@@ -446,7 +465,13 @@ impl Building {
                 });
             }
         }
-        Snapshot::new(self.seed, frame, time_s, pose, objects, horizon)
+        let lights = self
+            .lights
+            .iter()
+            .filter(|l| near(&l.region))
+            .map(|l| l.at_time(time_s))
+            .collect();
+        Snapshot::new(self.seed, frame, time_s, pose, objects, horizon).with_lights(lights)
     }
 }
 

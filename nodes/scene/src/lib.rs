@@ -15,11 +15,13 @@
 mod building;
 mod bvh;
 mod geometry;
+mod light;
 
 pub use building::{Building, BuildingParams};
 pub use bvh::Bvh;
 pub use geometry::{Aabb, Hit, Ray};
 pub use glam::Vec3;
+pub use light::{Light, LightKind};
 
 /// What a surface is made of, for both simulators.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -113,12 +115,14 @@ pub struct Snapshot {
     pub objects: Vec<Object>,
     /// Distance from the rig beyond which objects were left out, m.
     pub horizon: f32,
+    /// The lights whose rooms lie within the horizon, as they shine at `time_s`.
+    pub lights: Vec<Light>,
     bvh: Bvh,
 }
 
 impl Snapshot {
     /// The scene `building` at `frame` (`time_s`), with `objects` already near `pose`; builds the
-    /// ray-casting hierarchy over their boxes.
+    /// ray-casting hierarchy over their boxes. It has no lights until [`with_lights`](Self::with_lights).
     pub fn new(
         building: u64,
         frame: u64,
@@ -136,8 +140,14 @@ impl Snapshot {
             pose,
             objects,
             horizon,
+            lights: vec![],
             bvh,
         }
+    }
+
+    /// The same snapshot lit by `lights`.
+    pub fn with_lights(self, lights: Vec<Light>) -> Snapshot {
+        Snapshot { lights, ..self }
     }
 
     /// The nearest hit of a world-space ray within `max_t`.
