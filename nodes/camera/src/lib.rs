@@ -1,13 +1,17 @@
 //! The camera simulator: the scene the radar sees, through a pinhole camera mounted with
-//! it, with smoke.
+//! it, lit by the building's lights and the rig's headlamp, through smoke, onto a sensor.
 //!
 //! - Ground-truth depth is metric z-depth along the optical axis in float32 metres
 //!   (ROS REP 118), NaN where there is no return within `max_depth`.
-//! - Smoke follows Beer–Lambert: transmission `T = exp(-β·d)` with the extinction β
-//!   modulated by Perlin noise, and airlight `A` scattered in: `I = J·T + A·(1 − T)`.
-//!   Smoke degrades only the RGB image, never the depth or the radar.
-//! - An IR particle-sensor reading stands in for the paper's MAX30105: light smoke below
-//!   2000, medium up to 4000, heavy above.
+//! - Smoke ([`smoke`]) is a heterogeneous field (hot layer, plume, sub-metre patches) of
+//!   white or black smoke up to β = 3 m⁻¹, ray-marched per tile ([`volume`]) with single
+//!   scattering of every light through a Henyey–Greenstein phase function ([`lighting`]):
+//!   the headlamp's backscatter veil, room and exit lights, fire glow. Forward scattering
+//!   blurs what is seen more the thicker the smoke. Nothing in it is computed from depth;
+//!   smoke degrades only the RGB image, never the depth or the radar.
+//! - The sensor ([`sensor`]) auto-exposes, adds Poisson–Gaussian noise, blooms and clips.
+//! - The rig's IR particle reading stands in for the paper's MAX30105: local to the rig,
+//!   lagging and noisy; light smoke below 2000, medium up to 4000, heavy above.
 //!
 //! The `gradeflow-camera` node is [`contract`] and [`run`] (the `node` module), which
 //! `main` runs and `tests/in_process.rs` runs in the test process; [`replay`] reads the
@@ -15,13 +19,23 @@
 
 #![warn(missing_docs)]
 
+pub mod lighting;
 mod node;
+mod render;
 pub mod replay;
+pub mod sensor;
+pub mod smoke;
+pub mod volume;
 
 pub use node::{CameraParams, contract, run};
+pub use render::{Camera, Rendered};
+pub use smoke::{Smoke, SmokeKind};
 
-use gradeflow_scene::{Ray, Snapshot, Vec3};
-use noise::{NoiseFn, Perlin};
+use gradeflow_scene::Vec3;
+
+/// Default peak extinction of the smoke schedule, 1/m: visibility down to about 1 m, as in
+/// real heavy smoke.
+pub const MAX_BETA: f32 = 3.0;
 
 /// IR sensor thresholds of the paper's smoke strata: below this is light smoke.
 pub const IR_LIGHT_MAX: f32 = 2000.0;
@@ -74,183 +88,6 @@ impl Intrinsics {
     }
 }
 
-/// Smoke at one frame: mean extinction β (1/m) and where the Perlin field is sampled.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Smoke {
-    /// Mean extinction coefficient β in 1/m (0 = clear air).
-    pub beta: f32,
-    /// Airlight, linear RGB.
-    pub airlight: [f32; 3],
-    /// Scene time in seconds, which drifts the density field.
-    pub time_s: f32,
-    /// Seed of the Perlin density field.
-    pub seed: u32,
-}
-
-impl Smoke {
-    /// No smoke, with the default grey airlight.
-    pub const CLEAR: Smoke = Smoke {
-        beta: 0.0,
-        airlight: [0.8, 0.8, 0.8],
-        time_s: 0.0,
-        seed: 0,
-    };
-
-    /// The smoke schedule of a building: episodes where smoke builds up and clears, so a
-    /// walk through the building passes clear, light, medium and heavy smoke.
-    pub fn for_frame(building: u64, time_s: f64, max_beta: f32) -> Smoke {
-        let seed = (building as u32).wrapping_mul(2_654_435_761);
-        let p = Perlin::new(seed);
-        // A slow envelope (minutes) times a positive gate: about half the time is clear.
-        let slow = p.get([time_s / 40.0, 0.5]) as f32; // ∈ [-1, 1]
-        let level = ((slow + 0.15) / 0.85).clamp(0.0, 1.0);
-        let grey = 0.7 + 0.2 * (p.get([3.3, time_s / 60.0]) as f32).abs();
-        Smoke {
-            beta: max_beta * level,
-            airlight: [grey, grey, grey * 0.97],
-            time_s: time_s as f32,
-            seed,
-        }
-    }
-
-    /// The IR particle reading for this density (a monotone proxy of the MAX30105's):
-    /// β = 0.08 → ≈ 1500 (light), 0.14 → ≈ 2400 (medium), 0.26 → ≈ 4000 (heavy).
-    pub fn ir_reading(&self) -> f32 {
-        400.0 + 14_000.0 * self.beta
-    }
-}
-
-/// A rendered frame: RGB with and without smoke, depth, and the smoke reading.
-#[derive(Debug, Clone)]
-pub struct Rendered {
-    /// Row-major `[height, width, 3]` sRGB bytes, through smoke.
-    pub rgb: Vec<u8>,
-    /// The same view without smoke.
-    pub clear: Vec<u8>,
-    /// Row-major `[height, width]` z-depth in metres, NaN where invalid.
-    pub depth: Vec<f32>,
-    /// The IR particle reading of this frame's smoke ([`Smoke::ir_reading`]).
-    pub ir: f32,
-    /// Mean transmission over valid pixels (1 = clear).
-    pub mean_transmission: f32,
-}
-
-/// A pinhole camera with a depth limit, and the surface texture it renders.
-pub struct Camera {
-    /// Its intrinsics.
-    pub intrinsics: Intrinsics,
-    /// Depths beyond this are invalid (by default the radar's unambiguous range).
-    pub max_depth: f32,
-    texture: Perlin,
-}
-
-/// Linear → sRGB encoding through a 4096-entry table (a powf per channel costs more than
-/// the ray cast).
-fn to_srgb(x: f32) -> u8 {
-    static LUT: std::sync::OnceLock<[u8; 4096]> = std::sync::OnceLock::new();
-    let lut = LUT.get_or_init(|| {
-        std::array::from_fn(|i| {
-            let x = i as f32 / 4095.0;
-            let s = if x <= 0.003_130_8 {
-                12.92 * x
-            } else {
-                1.055 * x.powf(1.0 / 2.4) - 0.055
-            };
-            (s * 255.0 + 0.5) as u8
-        })
-    });
-    lut[(x.clamp(0.0, 1.0) * 4095.0 + 0.5) as usize]
-}
-
-impl Camera {
-    /// A camera of `intrinsics` whose depth is invalid beyond `max_depth` metres.
-    pub fn new(intrinsics: Intrinsics, max_depth: f32) -> Camera {
-        Camera {
-            intrinsics,
-            max_depth,
-            texture: Perlin::new(7),
-        }
-    }
-
-    /// Render `scene` in the smoke its building's schedule gives at that time.
-    pub fn render_scheduled(&self, scene: &Snapshot, max_beta: f32) -> (Smoke, Rendered) {
-        let smoke = Smoke::for_frame(scene.building, scene.time_s, max_beta);
-        let rendered = self.render(scene, &smoke);
-        (smoke, rendered)
-    }
-
-    /// Render `scene` through `smoke`: RGB with and without it, z-depth, the smoke reading.
-    pub fn render(&self, scene: &Snapshot, smoke: &Smoke) -> Rendered {
-        let k = &self.intrinsics;
-        let n = k.width * k.height;
-        let mut out = Rendered {
-            rgb: vec![0; n * 3],
-            clear: vec![0; n * 3],
-            depth: vec![f32::NAN; n],
-            ir: smoke.ir_reading(),
-            mean_transmission: 1.0,
-        };
-        let pose = scene.pose;
-        let (_, forward, _) = pose.axes();
-        // Light from the ceiling, slightly behind the camera.
-        let light = (Vec3::Z * 2.0 - forward).normalize();
-        let density = Perlin::new(smoke.seed ^ 0x5bd1_e995);
-        let (mut t_sum, mut t_n) = (0.0f64, 0usize);
-        for v in 0..k.height {
-            for u in 0..k.width {
-                let i = v * k.width + u;
-                let d_sensor = k.ray_dir(u, v);
-                let ray = Ray::new(pose.position, pose.to_world(d_sensor));
-                let hit = scene.cast(&ray, scene.horizon);
-                let (colour, dist) = match hit {
-                    Some(h) => {
-                        let obj = &scene.objects[h.object as usize];
-                        let p = ray.at(h.t);
-                        let tex = 1.0
-                            + 0.12
-                                * self.texture.get([
-                                    p.x as f64 * 3.0,
-                                    p.y as f64 * 3.0,
-                                    p.z as f64 * 3.0,
-                                ]) as f32;
-                        let shade = (0.35 + 0.65 * h.normal.dot(light).max(0.0)) * tex;
-                        let z = h.t / d_sensor.length(); // distance along the optical axis
-                        if z <= self.max_depth {
-                            out.depth[i] = z;
-                        }
-                        (obj.material.albedo.map(|a| a * shade), h.t)
-                    }
-                    None => ([0.05, 0.05, 0.05], scene.horizon),
-                };
-                let beta = if smoke.beta > 0.0 {
-                    let mid = ray.at(dist * 0.5);
-                    let m = density.get([
-                        mid.x as f64 * 0.4,
-                        mid.y as f64 * 0.4,
-                        (mid.z as f64 + smoke.time_s as f64 * 0.1) * 0.4,
-                    ]);
-                    smoke.beta * (1.0 + 0.6 * m as f32).max(0.1)
-                } else {
-                    0.0
-                };
-                let t = (-beta * dist).exp();
-                if !out.depth[i].is_nan() {
-                    t_sum += t as f64;
-                    t_n += 1;
-                }
-                for (c, (&j, &a)) in colour.iter().zip(&smoke.airlight).enumerate() {
-                    out.clear[i * 3 + c] = to_srgb(j);
-                    out.rgb[i * 3 + c] = to_srgb(j * t + a * (1.0 - t));
-                }
-            }
-        }
-        if t_n > 0 {
-            out.mean_transmission = (t_sum / t_n as f64) as f32;
-        }
-        out
-    }
-}
-
 /// The smoke stratum of an IR reading, as in the paper.
 pub fn stratum(ir: f32) -> &'static str {
     if ir < IR_LIGHT_MAX {
@@ -265,17 +102,22 @@ pub fn stratum(ir: f32) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gradeflow_scene::Building;
+    use gradeflow_scene::{Building, Snapshot};
 
     fn camera() -> Camera {
         Camera::new(Intrinsics::with_hfov(256, 128, 90.0), 11.18)
     }
 
-    /// A rig at 1 m height facing +x, and a wall 4 m ahead.
+    /// A rig at 1 m height facing +x, and a wall 4 m ahead, lit by the headlamp alone.
     fn wall_ahead() -> Snapshot {
+        wall_at(4.0)
+    }
+
+    /// A rig at 1 m height facing +x, and a wall `x` m ahead, lit by the headlamp alone.
+    fn wall_at(x: f32) -> Snapshot {
         use gradeflow_scene::{Aabb, Kind, Material, Object, Pose};
         let wall = Object {
-            aabb: Aabb::new(Vec3::new(4.0, -50.0, -50.0), Vec3::new(4.1, 50.0, 50.0)),
+            aabb: Aabb::new(Vec3::new(x, -50.0, -50.0), Vec3::new(x + 0.1, 50.0, 50.0)),
             kind: Kind::Wall,
             material: Material {
                 albedo: [0.5; 3],
@@ -291,6 +133,19 @@ mod tests {
             velocity: Vec3::ZERO,
         };
         Snapshot::new(0, 0, 0.0, pose, vec![wall], 12.0)
+    }
+
+    fn smoke(beta: f32) -> Smoke {
+        Smoke {
+            beta,
+            ..Smoke::CLEAR
+        }
+    }
+
+    fn luminance(img: &[u8]) -> Vec<f32> {
+        img.chunks_exact(3)
+            .map(|c| 0.2126 * c[0] as f32 + 0.7152 * c[1] as f32 + 0.0722 * c[2] as f32)
+            .collect()
     }
 
     #[test]
@@ -311,31 +166,17 @@ mod tests {
     }
 
     #[test]
-    fn transmission_follows_beer_lambert() {
-        let beta = 0.2;
-        let r = camera().render(
-            &wall_ahead(),
-            &Smoke {
-                beta,
-                ..Smoke::CLEAR
-            },
-        );
-        // The mean over pixels of exp(-β(1 ± 0.6·m)·slant) stays near exp(-β·4.x m).
-        let (lo, hi) = ((-beta * 1.6 * 5.7f32).exp(), (-beta * 0.4 * 4.0f32).exp());
-        assert!(
-            r.mean_transmission > lo && r.mean_transmission < hi,
-            "{}",
-            r.mean_transmission
-        );
-        let centre = camera().render(
-            &wall_ahead(),
-            &Smoke {
-                beta,
-                seed: 1,
-                ..Smoke::CLEAR
-            },
-        );
-        assert!((centre.mean_transmission - r.mean_transmission).abs() < 0.2);
+    fn transmission_falls_with_extinction_and_dense_smoke_hides_the_wall() {
+        let t = |beta| {
+            camera()
+                .render(&wall_ahead(), &smoke(beta))
+                .mean_transmission
+        };
+        let (thin, medium, dense) = (t(0.1), t(0.7), t(3.0));
+        assert!(thin > 0.4 && thin < 1.0, "{thin}");
+        assert!(medium < thin && dense < medium, "{thin} {medium} {dense}");
+        assert!(dense < 1e-3, "β = 3 over 4 m: {dense}");
+        assert_eq!(t(0.0), 1.0);
     }
 
     #[test]
@@ -343,69 +184,72 @@ mod tests {
         let b = Building::generate(5);
         let scene = b.snapshot(10, 10.0, 12.2);
         let clear = camera().render(&scene, &Smoke::CLEAR);
-        let heavy = camera().render(
-            &scene,
-            &Smoke {
-                beta: 0.3,
-                ..Smoke::CLEAR
-            },
-        );
+        let heavy = camera().render(&scene, &smoke(1.5));
         assert_eq!(
             clear.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>(),
             heavy.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>()
         );
-        assert_eq!(clear.rgb, clear.clear);
-        assert_eq!(heavy.clear, clear.rgb);
+        assert_eq!(
+            Some(&clear.rgb),
+            clear.clear.as_ref(),
+            "no smoke: the same image, noise and all"
+        );
+        assert_eq!(heavy.clear, clear.clear);
         assert_ne!(heavy.rgb, clear.rgb);
-        assert!(heavy.mean_transmission < 0.8 && clear.mean_transmission == 1.0);
-        // Heavy smoke washes contrast out toward the airlight.
-        let spread = |img: &[u8]| {
-            let m = img.iter().map(|&x| x as f64).sum::<f64>() / img.len() as f64;
-            (img.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / img.len() as f64).sqrt()
+        assert!(heavy.mean_transmission < 0.5 && clear.mean_transmission == 1.0);
+    }
+
+    #[test]
+    fn dense_smoke_hides_what_lies_beyond_a_few_metres() {
+        // v3 wrote depth into the image: one grey airlight, transmission exp(−β·d) with one
+        // density per ray and no noise, so each pixel's shift toward the airlight gave its
+        // depth. In dense smoke here the veil builds up within a few 1/β and the image no
+        // longer depends on how far the wall is: a wall at 3 m and one at 9 m look the same.
+        let at = |x, beta| luminance(&camera().render(&wall_at(x), &smoke(beta)).rgb);
+        let (near, far) = (at(3.0, 2.5), at(9.0, 2.5));
+        let mean_abs = near
+            .iter()
+            .zip(&far)
+            .map(|(a, b)| (a - b).abs())
+            .sum::<f32>()
+            / near.len() as f32;
+        assert!(mean_abs < 3.0, "mean |Δ| {mean_abs} of 255");
+        // In clear air they differ, of course.
+        assert_ne!(at(3.0, 0.0), at(9.0, 0.0));
+    }
+
+    #[test]
+    fn the_smoke_field_not_the_depth_shapes_the_veil() {
+        // A flat wall at one depth: in a homogeneous medium every field seed would give the
+        // same image. Here the patches and the layer move the veil across it.
+        let scene = wall_ahead();
+        let render = |seed| {
+            let s = Smoke { seed, ..smoke(0.5) };
+            luminance(&camera().render(&scene, &s).rgb)
         };
-        assert!(spread(&heavy.rgb) < spread(&clear.rgb));
+        let (a, b) = (render(1), render(2));
+        let mean_abs = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+        assert!(mean_abs > 4.0, "mean |Δ| between fields {mean_abs} of 255");
+    }
+
+    #[test]
+    fn clear_rooms_are_lit_like_photographs_and_dark_buildings_are_dark() {
+        // The same frame with and without the building's lights: they brighten the scene
+        // before auto-exposure; after it, the unlit one is exposed up and noisier.
+        let scene = Building::generate(4).snapshot(60, 10.0, 12.2);
+        assert!(!scene.lights.is_empty());
+        let dark = scene.clone().with_lights(vec![]);
+        let lit = luminance(&camera().render(&scene, &Smoke::CLEAR).rgb);
+        let unlit = luminance(&camera().render(&dark, &Smoke::CLEAR).rgb);
+        let mean = |x: &[f32]| x.iter().sum::<f32>() / x.len() as f32;
+        assert!(mean(&lit) > 40.0 && mean(&lit) < 200.0, "{}", mean(&lit));
+        assert_ne!(lit, unlit);
     }
 
     #[test]
     fn ir_reading_strata_follow_the_paper_thresholds() {
-        assert_eq!(
-            stratum(
-                Smoke {
-                    beta: 0.08,
-                    ..Smoke::CLEAR
-                }
-                .ir_reading()
-            ),
-            "light"
-        );
-        assert_eq!(
-            stratum(
-                Smoke {
-                    beta: 0.14,
-                    ..Smoke::CLEAR
-                }
-                .ir_reading()
-            ),
-            "medium"
-        );
-        assert_eq!(
-            stratum(
-                Smoke {
-                    beta: 0.30,
-                    ..Smoke::CLEAR
-                }
-                .ir_reading()
-            ),
-            "heavy"
-        );
-    }
-
-    #[test]
-    fn a_walk_through_a_building_meets_clear_and_smoky_stretches() {
-        let betas: Vec<f32> = (0..3000)
-            .map(|f| Smoke::for_frame(11, f as f64 / 10.0, 0.32).beta)
-            .collect();
-        assert!(betas.contains(&0.0));
-        assert!(betas.iter().any(|b| *b > 0.26));
+        assert_eq!(stratum(1500.0), "light");
+        assert_eq!(stratum(2400.0), "medium");
+        assert_eq!(stratum(4000.0), "heavy");
     }
 }

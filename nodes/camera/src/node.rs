@@ -44,7 +44,7 @@ pub struct CameraParams {
     #[param(above = 0.0, default = 11.18)]
     pub max_depth: f32,
     /// peak smoke extinction in 1/m; 0 = never smoky
-    #[param(min = 0.0, default = 0.32)]
+    #[param(min = 0.0, default = crate::MAX_BETA as f64)]
     pub max_beta: f32,
     /// replay: directory of PNG/JPEG images with a `ts` file
     #[param(path)]
@@ -123,6 +123,11 @@ fn run_sim(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
     let (w, h) = (p.width as usize, p.height as usize);
     let k = Intrinsics::with_hfov(w, h, p.hfov_deg);
     let camera = Camera::new(k, p.max_depth);
+    let camera = if ctx.spec().outputs.contains_key("clear") {
+        camera
+    } else {
+        camera.without_clear_view()
+    };
     let building = Building::generate(p.building);
     let (fps, max_beta) = (p.scene_fps, p.max_beta);
     let rgb = ctx.output("rgb")?;
@@ -147,7 +152,11 @@ fn run_sim(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
         }
         rgb.publish_slice(meta, &[hu, wu, 3], &r.rgb)?;
         if let Some(o) = &clear {
-            o.publish_slice(meta, &[hu, wu, 3], &r.clear)?;
+            let pixels = r
+                .clear
+                .as_ref()
+                .expect("the camera renders the clear view when asked");
+            o.publish_slice(meta, &[hu, wu, 3], pixels)?;
         }
         if let Some(o) = &depth {
             o.publish_slice(meta, &[hu, wu], &r.depth)?;

@@ -94,7 +94,7 @@ fn depth_beyond_max_depth_is_invalid_and_nearer_depth_unchanged() -> Result<()> 
 }
 
 #[test]
-fn smoke_degrades_only_rgb_and_its_reading_follows_the_ir_proxy() -> Result<()> {
+fn smoke_degrades_only_rgb_and_the_ir_reading_follows_it() -> Result<()> {
     // Scene time runs 20 s per frame id, so 12 frames span both clear and smoky stretches.
     let smoky = sim(12).param("scene_fps", 0.05).run(run)?;
     let clear_air = sim(12)
@@ -110,18 +110,19 @@ fn smoke_degrades_only_rgb_and_its_reading_follows_the_ir_proxy() -> Result<()> 
             beta > 0.0,
             "frame {i}: DEGRADED iff there is smoke"
         );
-        assert!((0.0..=0.32).contains(&beta), "β = {beta} beyond max_beta");
-        // The MAX30105 proxy: 400 + 14000 · β.
         assert!(
-            (ir - (400.0 + 14_000.0 * beta)).abs() < 1e-2,
-            "{ir} at β = {beta}"
+            (0.0..=gradeflow_camera::MAX_BETA).contains(&beta),
+            "β = {beta} beyond max_beta"
         );
-        // Beer–Lambert along slant paths of at most 11.18 m · 1.5 (the corner ray): T in
-        // (e^{-1.6·β·17}, 1].
         assert!(
-            transmission <= 1.0 && transmission >= (-1.6 * beta * 17.0).exp(),
-            "frame {i}: T = {transmission} at β = {beta}"
+            transmission > 0.0 && transmission <= 1.0,
+            "frame {i}: T = {transmission}"
         );
+        // The IR reading is local, lagging and noisy (smoke::ir_reading): it reads about 400
+        // in clean air and climbs with the smoke.
+        if beta == 0.0 {
+            assert!(ir < 1200.0, "frame {i}: IR {ir} in clear air");
+        }
         if beta > 0.0 {
             degraded += 1;
             assert!(transmission < 1.0);

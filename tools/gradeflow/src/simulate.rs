@@ -34,7 +34,7 @@ pub struct SimulateArgs {
     #[arg(long, value_enum, default_value_t = RadarOut::Raw)]
     radar: RadarOut,
     /// Peak smoke extinction in 1/m (0: clear only).
-    #[arg(long, default_value_t = 0.32)]
+    #[arg(long, default_value_t = gradeflow_camera::MAX_BETA)]
     max_beta: f32,
     #[arg(long, default_value_t = 256)]
     width: usize,
@@ -146,7 +146,10 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode> {
         split.push(&Frame {
             radar,
             rgb: &img.rgb,
-            clear: &img.clear,
+            clear: img
+                .clear
+                .as_ref()
+                .expect("the camera renders the clear view"),
             depth: &img.depth,
             smoke: [img.ir, smoke.beta, img.mean_transmission],
             intrinsics: k.as_array(),
