@@ -1,13 +1,28 @@
-"""Chosen widths and the diffusion schedule: one place, used by training, export and evaluation."""
+"""Chosen widths and the diffusion schedule: one place, used by training, export and evaluation.
+V3 is what models/grade-sim/ ships; V4 is the v4 recipe's structure (issue 15: no full-resolution
+convs, GroupNorm as LayerNormalization, the radar patch embedding as a MatMul)."""
 import models as M
 
-RADAR = dict(d=96, layers=4, heads=4, pd=8, pr=16, dec=(32, 16, 8), ff=2)
-VAE_ENC = dict(ch=(8, 16, 24, 32), blocks=(0, 0, 1, 1))
-VAE_DEC = dict(ch=(4, 8, 24, 32), blocks=(0, 0, 1, 1))
-UNET = dict(ch=(24, 32, 48), tdim=64)
+V3 = dict(
+    radar_depth=dict(d=96, layers=4, heads=4, pd=8, pr=16, dec=(32, 16, 8), ff=2),
+    vae_encoder=dict(ch=(8, 16, 24, 32), blocks=(0, 0, 1, 1)),
+    vae_decoder=dict(ch=(4, 8, 24, 32), blocks=(0, 0, 1, 1)),
+    unet=dict(ch=(24, 32, 48), tdim=64),
+    rgb_guidance=dict(ch=(24, 32, 48), stem=(8, 16, 32)),
+    rgb_depth=dict(ch=(12, 24, 48, 64)),
+)
+V4 = dict(
+    radar_depth=dict(d=96, layers=4, heads=4, pd=8, pr=16, dec=(32, 16), ff=2, embed="matmul", angle=4,
+                     head="shuffle"),
+    vae_encoder=dict(ch=(8, 16, 24, 32), blocks=(0, 0, 1, 1), unshuffle=4),
+    vae_decoder=dict(ch=(4, 8, 24, 32), blocks=(0, 0, 1, 1), unshuffle=4),
+    unet=dict(ch=(24, 32, 48), tdim=64, norm="layernorm"),
+    rgb_guidance=dict(ch=(24, 32, 48), stem=(8, 16, 32), norm="layernorm", unshuffle=4),
+    rgb_depth=dict(ch=(12, 24, 48, 64)),
+    refiner=dict(ch=(32, 48), blocks=(1, 3)),
+)
+VERSIONS = {"v3": V3, "v4": V4}
 UNET_X0_RESIDUAL = True  # see models.UNet: x0_hat = z_c + f, exported as v
-GUIDE = dict(ch=UNET["ch"], stem=(8, 16, 32))
-RGBD = dict(ch=(12, 24, 48, 64))
 
 SCHEDULER_CONFIG = {
     "_class_name": "DDIMScheduler",
@@ -30,12 +45,16 @@ def _acp():
     return DDIM.from_config(SCHEDULER_CONFIG).alphas_cumprod
 
 
-def build():
-    return {
-        "radar_depth": M.RadarDepth(**RADAR),
-        "vae_encoder": M.VaeEncoder(**VAE_ENC),
-        "vae_decoder": M.VaeDecoder(**VAE_DEC),
-        "unet": M.UNet(**UNET, alphas_cumprod=_acp() if UNET_X0_RESIDUAL else None),
-        "rgb_guidance": M.RgbGuidance(**GUIDE),
-        "rgb_depth": M.RgbDepth(**RGBD),
-    }
+CLASSES = {"radar_depth": M.RadarDepth, "vae_encoder": M.VaeEncoder, "vae_decoder": M.VaeDecoder,
+           "unet": M.UNet, "rgb_guidance": M.RgbGuidance, "rgb_depth": M.RgbDepth, "refiner": M.Refiner}
+
+
+def build_one(name, version="v4", **override):
+    kw = dict(VERSIONS[version][name], **override)
+    if name == "unet" and UNET_X0_RESIDUAL:
+        kw["alphas_cumprod"] = _acp()
+    return CLASSES[name](**kw)
+
+
+def build(version="v4"):
+    return {name: build_one(name, version) for name in VERSIONS[version]}

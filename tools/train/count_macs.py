@@ -1,5 +1,11 @@
 """Parameter counts and multiply-accumulates (batch 1) of each model: Conv2d / Linear MACs by
-forward hooks, plus the attention matmuls of radar_depth analytically. Prints JSON."""
+forward hooks, plus radar_depth's attention matmuls and angle projection analytically, and the
+diffusion stack (encoder once, 8 U-Net steps, decoder) against the refiner control, which must
+be within 15 % of 8 U-Net steps + decoder (issue 16). Prints JSON.
+
+    python tools/train/count_macs.py [--version v4]
+"""
+import argparse
 import json
 import os
 import sys
@@ -7,8 +13,10 @@ import sys
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from config import RADAR, build  # noqa: E402
+from config import VERSIONS, build  # noqa: E402
 from export import io_spec  # noqa: E402
+
+DDIM_STEPS = 8
 
 
 def macs(net, args):
@@ -28,17 +36,29 @@ def macs(net, args):
     return tot[0]
 
 
-def main():
+def count(version):
     res = {}
-    for name, net in build().items():
+    for name, net in build(version).items():
         ins, _ = io_spec(name, net)
-        args = [torch.rand(s) for _, s in ins]
-        m = macs(net, args)
+        m = macs(net, [torch.rand(s) for _, s in ins])
         if name == "radar_depth":
-            ntok = (64 // RADAR["pd"]) * (256 // RADAR["pr"])
-            m += RADAR["layers"] * 2 * ntok * ntok * RADAR["d"]
+            r = VERSIONS[version][name]
+            ntok = (64 // r["pd"]) * (256 // r["pr"])
+            m += r["layers"] * 2 * ntok * ntok * r["d"]
+            m += 64 * 2 * 8 * 256 * 2 * r.get("angle", 0)  # the angle projection's MatMul
         res[name] = {"params": sum(p.numel() for p in net.parameters()), "MMACs": round(m / 1e6, 1)}
-    print(json.dumps(res, indent=1))
+    stack = DDIM_STEPS * res["unet"]["MMACs"] + res["vae_decoder"]["MMACs"]
+    res["diffusion_stack"] = {"MMACs_8_unet_plus_decoder": round(stack, 1),
+                              "MMACs_with_encoder": round(stack + res["vae_encoder"]["MMACs"], 1)}
+    if "refiner" in res:
+        res["diffusion_stack"]["refiner_ratio"] = round(res["refiner"]["MMACs"] / stack, 3)
+    return res
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--version", default="v4", choices=sorted(VERSIONS))
+    print(json.dumps(count(ap.parse_args().version), indent=1))
 
 
 if __name__ == "__main__":

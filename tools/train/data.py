@@ -11,8 +11,10 @@ VAL_BUILDINGS = (27, 28, 29)  # held out of the train split for validation; the 
 
 
 class Split:
-    def __init__(self, root, load_radar=False):
-        self.root = root
+    def __init__(self, root, load_radar=False, val_buildings=VAL_BUILDINGS):
+        self.root, self.val_buildings = root, tuple(val_buildings)
+        if not os.path.exists(os.path.join(root, "meta.json")):
+            raise SystemExit(f"{root}: no meta.json (not a `gradeflow simulate` dataset directory)")
         with open(os.path.join(root, "meta.json")) as f:
             self.meta = json.load(f)
         L = lambda n, mm="r": np.load(os.path.join(root, n), mmap_mode=mm)
@@ -28,17 +30,20 @@ class Split:
         self.n = len(self.depth)
 
     def indices(self, part):
-        """part: 'train' (buildings not in VAL_BUILDINGS), 'val', or 'all'."""
-        v = np.isin(self.building, VAL_BUILDINGS)
+        """part: 'train' (buildings not in val_buildings), 'val', or 'all'."""
+        v = np.isin(self.building, self.val_buildings)
         if part == "train":
             return np.nonzero(~v)[0]
         if part == "val":
+            if not v.any():
+                raise SystemExit(f"{self.root}: none of the validation buildings {self.val_buildings} is in the "
+                                 f"data (buildings {sorted(set(self.building.tolist()))}); set --val-buildings")
             return np.nonzero(v)[0]
         return np.arange(self.n)
 
 
 def t_radar(split, idx):
-    return torch.from_numpy(np.asarray(split.radar[np.sort(idx)] if False else split.radar[idx], np.float32))
+    return torch.from_numpy(np.asarray(split.radar[idx], np.float32))
 
 
 def t_depth(split, idx):
@@ -59,9 +64,8 @@ def denorm_depth(x):
     return (x + 1.0) * 0.5 * MAX_DEPTH_M
 
 
-def batches(idx, bs, rng):
-    """Endless shuffled batches of sorted indices (sorted for mmap locality)."""
-    while True:
-        p = rng.permutation(idx)
-        for i in range(0, len(p) - bs + 1, bs):
-            yield np.sort(p[i:i + bs])
+def open_split(a):
+    """The split of a stage's --data with its --val-buildings; sets a.train_idx."""
+    s = Split(a.data, val_buildings=a.val_buildings)
+    a.train_idx = s.indices("train")
+    return s

@@ -1,12 +1,17 @@
 """Export GRADE-sim models to ONNX (opset 17, static batch-1 shapes of docs/models.md), check them
 with onnx.checker and onnxruntime against PyTorch, and write parity tensors.
 
-    python tools/train/export.py --ckpt /work/ckpt --out models/grade-sim          # trained
-    python tools/train/export.py --random --out models/grade-sim                   # untrained
+    python tools/train/export.py --ckpt /work/ckpt4 --out /work/stage-models4     # trained (v4)
+    python tools/train/export.py --random --out /tmp/random-v4                     # untrained
+
+A trained export also writes <out>/training_manifest.json: every stage's manifest of
+<ckpt>/stages/ (args, seeds, steps, wall time, validation figures, weight hashes) and the
+SHA-256 of every exported file, for the model card to quote.
 """
 import argparse
 import json
 import os
+import glob
 import sys
 
 import numpy as np
@@ -15,7 +20,8 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import models as M  # noqa: E402
 import tract_ops  # noqa: E402
-from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, build  # noqa: E402
+import common as C  # noqa: E402
+from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, VERSIONS, build  # noqa: E402
 
 OPSET = 17
 
@@ -35,6 +41,8 @@ def io_spec(name, net):
         return [("rgb", (1, 3, 128, 256))], [n for n, _ in net.guidance_shapes()]
     if name == "rgb_depth":
         return [("rgb", (1, 3, 128, 256))], ["depth"]
+    if name == "refiner":
+        return [("radar_depth", (1, 1, 128, 256))], ["depth"]
     raise KeyError(name)
 
 
@@ -53,6 +61,8 @@ def parity_inputs(name, shapes, seed=1234):
             x = rng.random(size=s, dtype=np.float32)
         elif n == "depth":
             x = rng.uniform(-1, 1, size=s).astype(np.float32)
+        elif n == "radar_depth":
+            x = rng.uniform(0, M.MAX_DEPTH_M, size=s).astype(np.float32)
         else:
             x = rng.standard_normal(size=s).astype(np.float32)
             if n.startswith("guidance_"):
@@ -61,11 +71,13 @@ def parity_inputs(name, shapes, seed=1234):
     return out
 
 
-def export_one(name, net, out_dir, parity_dir, sample=None):
+def export_one(name, net, out_dir, parity_dir, sample=None, file=None):
+    """Export `net` as the model `name` of the contract, to <out_dir>/<file or name>.onnx."""
     net = net.eval()
     ins, outs = io_spec(name, net)
     feeds = sample if sample is not None else parity_inputs(name, ins)
     args = tuple(torch.from_numpy(feeds[n]) for n, _ in ins)
+    name = file or name
     path = os.path.join(out_dir, f"{name}.onnx")
     with torch.no_grad():
         ref = net(*args)
@@ -110,12 +122,13 @@ def main():
     ap.add_argument("--out", default="models/grade-sim")
     ap.add_argument("--random", action="store_true", help="export untrained (random-init) weights")
     ap.add_argument("--only", nargs="*")
+    ap.add_argument("--version", default="v4", choices=sorted(VERSIONS), help="the structure of config.py")
     a = ap.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(2)
     os.makedirs(a.out, exist_ok=True)
     parity_dir = os.path.join(a.out, "parity")
-    nets = build()
+    nets = build(a.version)
     if a.random:
         # Untrained export: zero-initialised guidance convs would make the parity outputs all
         # zeros, so give them small random weights here (trained export: the trained weights).
@@ -123,6 +136,8 @@ def main():
         for z in (g.z_mid, g.z_up2, g.z_up1):
             torch.nn.init.normal_(z.weight, std=0.05)
             torch.nn.init.normal_(z.bias, std=0.05)
+        if "refiner" in nets:  # likewise its zero-initialised output conv
+            torch.nn.init.normal_(nets["refiner"].out[1].weight, std=0.05)
     else:
         for name, net in nets.items():
             p = os.path.join(a.ckpt, f"{name}.pt")
@@ -139,6 +154,20 @@ def main():
     with open(os.path.join(a.out, "depth_normalization.json"), "w") as f:
         json.dump(DEPTH_NORMALIZATION, f, indent=2)
         f.write("\n")
+    if not a.random:
+        write_manifest(a.ckpt, a.out)
+
+
+def write_manifest(ckpt, out):
+    stages = {}
+    for p in sorted(glob.glob(os.path.join(ckpt, "stages", "*.json"))):
+        with open(p) as f:
+            stages[os.path.basename(p)[:-5]] = json.load(f)
+    files = sorted(glob.glob(os.path.join(out, "*.onnx")) + glob.glob(os.path.join(out, "*.json")))
+    C.write_json_atomic({"stages": stages,
+                         "files_sha256": {os.path.basename(p): C.file_sha256(p) for p in files
+                                          if not p.endswith("training_manifest.json")}},
+                        os.path.join(out, "training_manifest.json"))
 
 
 if __name__ == "__main__":

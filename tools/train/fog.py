@@ -1,5 +1,7 @@
-"""Stage-3 RGB sampling: synthetic fog (Beer-Lambert, Perlin-modulated density) and occlusion."""
+"""The paper's smoke augmentation for the RGB inputs (guidance branch and RGB-only control):
+synthetic fog (Beer-Lambert, Perlin-modulated density) and occlusion."""
 import numpy as np
+import torch
 
 from models import MAX_DEPTH_M
 
@@ -64,3 +66,9 @@ def sample_rgb(rgb_u8, clear_u8, depth_m, ir, rng):
     if u < 0.9:
         return synthetic_fog(img, depth_m, rng)
     return occlusion(*img.shape[:2], rng)
+
+
+def rgb_batch(s, idx, rng):
+    """sample_rgb for every frame of a batch: float [B, 3, H, W] in [0, 1]."""
+    out = [sample_rgb(s.rgb[i], s.clear[i], s.depth[i], float(s.smoke[i, 0]), rng) for i in idx]
+    return torch.from_numpy(np.stack(out)).permute(0, 3, 1, 2).contiguous()

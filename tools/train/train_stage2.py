@@ -1,9 +1,15 @@
-"""Stage 2: latent diffusion refinement conditioned on the radar latent z_c (unet). radar_depth
-and the autoencoder are frozen; guidance inputs are zeros (radar-only diffusion). Loss: v-MSE +
-0.2 * (L1 + SSIM + grad + 0.5 * 3D back-projection) on D(x0_hat). Checkpoint: <ckpt>/unet.pt.
-With the x0-residual U-Net (config.UNET_X0_RESIDUAL): x0_hat = z_c + f, loss
-diffusion_common.joint_loss_x0 (latent x0 MSE + pixel terms on D(x0_hat), timesteps mostly the
-sampler's own); --init loads an earlier unet.pt for the body and zeroes conv_out (f = 0 at start)."""
+"""Stage 2: latent diffusion refiner, the U-Net (x0-residual, config.UNET_X0_RESIDUAL) and the
+ControlNet-style rgb_guidance branch trained together; radar_depth and the autoencoder frozen
+(cache_conditions.py's z0 = E(gt), z_c = E(radar depth); the frozen decoder only carries the
+pixel losses' gradient). The U-Net sees z_c concatenated to z_t at every timestep, as at every
+DDIM step of the node. Guidance dropout: per sample, the guidance residuals are zeroed with
+probability --p-zero (radar-only diffusion, the path a failed camera takes); the others get RGB
+with the paper's smoke augmentation (fog.sample_rgb: real-smoke frames as rendered; clear frames
+60 % as is, 30 % synthetic Perlin fog, 10 % occlusion) and a --p-black share of all samples a
+black image. The U-Net's conv_out and the guidance's 1x1 output convs start at zero, so training
+starts at x0_hat = z_c, the decoded radar depth. Loss: diffusion_common.joint_loss_x0 (latent
+MSE of x0_hat against z0 + L1 + SSIM + grad + 0.5 * 3D on D(x0_hat) against gt).
+Outputs: <ckpt>/unet.pt, rgb_guidance.pt; manifest stages/stage2.json."""
 import os
 import sys
 
@@ -11,66 +17,57 @@ import numpy as np
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import cache_conditions  # noqa: E402
 import common as C  # noqa: E402
 import data as D  # noqa: E402
 import diffusion_common as DC  # noqa: E402
-from config import SCHEDULER_CONFIG, build  # noqa: E402
+from config import SCHEDULER_CONFIG, build_one  # noqa: E402
 from ddim import DDIM  # noqa: E402
+from fog import rgb_batch  # noqa: E402
 
 
 def main():
-    ap = C.parser(__doc__, minutes=22, bs=16, lr=1e-3)
-    ap.add_argument("--init", default="", help="initialise the body from <dir>/unet.pt")
-    ap.add_argument("--save-every", type=float, default=5.0, help="minutes between checkpoints")
+    ap = C.parser(__doc__, steps=6000, bs=16, lr=1e-3)
+    ap.add_argument("--p-zero", type=float, default=0.5)
+    ap.add_argument("--p-black", type=float, default=0.05)
     a = ap.parse_args()
-    import time
-    rng = C.setup(a)
-    logp = os.path.join(a.ckpt, "stage2.log.jsonl")
-    s = D.Split(a.data)
-    z0_all, zc_all = DC.latent_cache(s, a.ckpt, log=lambda m: C.log(logp, {"msg": m}))
-    nets = build()
-    unet = nets["unet"]
-    if a.init:
-        DC.load(unet, a.init, "unet")
-    if unet.x0_residual:
-        torch.nn.init.zeros_(unet.conv_out.weight)
-        torch.nn.init.zeros_(unet.conv_out.bias)
-    loss_fn = DC.joint_loss_x0 if unet.x0_residual else DC.joint_loss
-    t_save = time.time()
-    dec = DC.frozen(DC.load(nets["vae_decoder"], a.ckpt, "vae_decoder"))
+    C.setup(a)
+    s = D.open_split(a)
+    _, z0_all, zc_all = cache_conditions.load(a.ckpt)
+    unet, guide = build_one("unet"), build_one("rgb_guidance")
+    for z in (unet.conv_out, guide.z_mid, guide.z_up2, guide.z_up1):
+        torch.nn.init.zeros_(z.weight)
+        torch.nn.init.zeros_(z.bias)
+    dec = build_one("vae_decoder")
+    dec.load_state_dict(C.load_state(a.ckpt, "vae_decoder"))
+    dec = DC.frozen(dec)
     sched = DDIM.from_config(SCHEDULER_CONFIG)
-    opt = torch.optim.AdamW(unet.parameters(), lr=a.lr, weight_decay=a.wd)
-    bud = C.Budget(opt, a.minutes, a.lr, a.max_steps)
-    tr, va = s.indices("train"), s.indices("val")
-    it = D.batches(tr, a.bs, rng)
-    unet.train()
-    while not bud.done():
-        idx = next(it)
+    params = list(unet.parameters()) + list(guide.parameters())
+
+    def step(idx, rng):
         z0, zc = torch.from_numpy(z0_all[idx]), torch.from_numpy(zc_all[idx])
         gt, intr = D.t_depth(s, idx), torch.from_numpy(s.intr[idx])
-        lr = bud.tick()
-        loss, parts = loss_fn(sched, unet, dec, z0, zc, gt, intr, DC.zero_guidance(unet, len(idx)), rng)
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(unet.parameters(), 1.0)
-        opt.step()
-        if bud.step % 25 == 0:
-            C.log(logp, {"stage": 2, "step": bud.step, "lr": lr, "loss": float(loss), **parts,
-                         "elapsed_s": round(bud.elapsed())})
-        if time.time() - t_save > a.save_every * 60:
-            t_save = time.time()
-            torch.save(unet.state_dict(), os.path.join(a.ckpt, "unet.pt"))
-    torch.save(unet.state_dict(), os.path.join(a.ckpt, "unet.pt"))
-    unet.eval()
-    vi = va[:: max(1, len(va) // 64)][:64]
-    gt = D.t_depth(s, vi)
-    zc = torch.from_numpy(zc_all[vi])
-    mae = DC.ddim_val(unet, dec, zc, gt, DC.zero_guidance(unet, len(vi)))
-    with torch.no_grad():
+        rgb = rgb_batch(s, idx, rng)
+        rgb[torch.from_numpy(rng.random(len(idx)) < a.p_black)] = 0.0
+        keep = torch.from_numpy((rng.random(len(idx)) >= a.p_zero).astype(np.float32)).reshape(-1, 1, 1, 1)
+        g = [r * keep for r in guide(rgb)]
+        return DC.joint_loss_x0(sched, unet, dec, z0, zc, gt, intr, g, rng)
+
+    @torch.no_grad()
+    def validate():
+        va = s.indices("val")
+        vi = va[:: max(1, len(va) // 64)][:64]
+        gt, zc = D.t_depth(s, vi), torch.from_numpy(zc_all[vi])
         m = torch.isfinite(gt)
-        mae_zc = float((D.denorm_depth(dec(zc)) - torch.nan_to_num(gt)).abs()[m].mean())
-    C.log(logp, {"stage": 2, "done": True, "steps": bud.step, "val64_ddim8_mae_m": mae,
-                 "val64_decoded_radar_latent_mae_m": mae_zc, "train_s": round(bud.elapsed())})
+        return {"val_frames": int(len(vi)),
+                "val_decoded_radar_mae_m": float((D.denorm_depth(dec(zc)) - torch.nan_to_num(gt)).abs()[m].mean()),
+                "val_ddim8_mae_m_zero_guidance": DC.ddim_val(unet, dec, zc, gt, DC.zero_guidance(unet, len(vi))),
+                "val_ddim8_mae_m_rgb": DC.ddim_val(unet, dec, zc, gt, list(guide(D.t_rgb(s.rgb[vi])))),
+                "val_ddim8_mae_m_blank": DC.ddim_val(unet, dec, zc, gt, list(guide(torch.zeros(len(vi), 3, 128, 256))))}
+
+    C.train(a, "stage2", {"unet": unet, "rgb_guidance": guide}, params, step, ["unet", "rgb_guidance"], validate,
+            extra={"frozen": {n: C.weights_sha256(C.load_state(a.ckpt, n))
+                              for n in ("radar_depth", "vae_encoder", "vae_decoder")}})
 
 
 if __name__ == "__main__":
