@@ -130,6 +130,7 @@ def setup(a):
 
 
 def already_done(a, stage):
+    """Whether the stage's manifest exists (refused if it records other steps or seed)."""
     p = stage_manifest_path(a.ckpt, stage)
     if not os.path.exists(p):
         return False
@@ -162,9 +163,8 @@ def train(a, stage, modules, trainable, step_fn, outputs, validate=None, extra=N
         (from a.train_idx), rng the step's numpy Generator;
     outputs: names in `modules` written as <ckpt>/<name>.pt at the end;
     validate() -> {name: value} figures for the manifest (optional); extra: more manifest keys.
+    The caller checks already_done(a, stage) first (before loading data and models).
     """
-    if already_done(a, stage):
-        return
     opt = torch.optim.AdamW(trainable, lr=a.lr, weight_decay=a.wd)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, a.steps))
     resume = os.path.join(a.ckpt, f"{stage}.resume.pt")
@@ -190,7 +190,7 @@ def train(a, stage, modules, trainable, step_fn, outputs, validate=None, extra=N
     for m in modules.values():
         m.train()
     t0 = time.time()
-    t_log, s_log = t0, start
+    t_log, s_log, c_log = t0, start, time.process_time()
     for step in range(start, a.steps):
         torch.manual_seed(step_seed(a.seed, step, "torch"))
         rng = np.random.default_rng(step_seed(a.seed, step, "numpy"))
@@ -203,11 +203,14 @@ def train(a, stage, modules, trainable, step_fn, outputs, validate=None, extra=N
         sched.step()
         done = step + 1
         if done % a.log_every == 0 or done == a.steps:
-            now = time.time()
+            now, cpu = time.time(), time.process_time()
+            # CPU seconds per step as well as steps/s: on a shared machine the first is the
+            # cost of a step, the second also says how busy the machine was
             log(logp, {"stage": stage, "step": done, "lr": opt.param_groups[0]["lr"], "loss": float(loss.detach()),
                        **parts, "steps_per_s": round((done - s_log) / max(now - t_log, 1e-9), 3),
+                       "cpu_s_per_step": round((cpu - c_log) / max(done - s_log, 1), 4),
                        "wall_s": round(wall_before + now - t0, 1)})
-            t_log, s_log = now, done
+            t_log, s_log, c_log = now, done, cpu
         if done % a.ckpt_every == 0 and done < a.steps:
             save_atomic({"stage": stage, "step": done, "steps": a.steps, "seed": a.seed,
                          "wall_s": wall_before + time.time() - t0,

@@ -16,10 +16,10 @@ V4 = dict(
                      head="shuffle"),
     vae_encoder=dict(ch=(8, 16, 24, 32), blocks=(0, 0, 1, 1), unshuffle=4),
     vae_decoder=dict(ch=(4, 8, 24, 32), blocks=(0, 0, 1, 1), unshuffle=4),
-    unet=dict(ch=(24, 32, 48), tdim=64, norm="layernorm"),
-    rgb_guidance=dict(ch=(24, 32, 48), stem=(8, 16, 32), norm="layernorm", unshuffle=4),
+    unet=dict(ch=(16, 24, 32), tdim=64, norm="layernorm"),
+    rgb_guidance=dict(ch=(16, 24, 32), stem=(8, 16, 32), norm="layernorm", unshuffle=4),
     rgb_depth=dict(ch=(12, 24, 48, 64)),
-    refiner=dict(ch=(32, 48), blocks=(1, 3)),
+    refiner=dict(ch=(24, 32), blocks=(1, 4)),
 )
 VERSIONS = {"v3": V3, "v4": V4}
 UNET_X0_RESIDUAL = True  # see models.UNet: x0_hat = z_c + f, exported as v

@@ -2,7 +2,7 @@
 per variant (`<model>.<variant>.onnx`, parity inputs under parity/), so that
 `time_models` times them all in one run, interleaved (issue 15: measured, not guessed).
 
-    python tools/train/export_candidates.py /tmp/v4cand
+    python tools/train/export_candidates.py /tmp/v4cand [model ...]
     taskset -c 1 target/release/examples/time_models /tmp/v4cand 100
 """
 import os
@@ -26,18 +26,26 @@ CANDIDATES = [
     ("vae_decoder", "v3", "v3", {}),
     ("vae_decoder", "v4", "v4", {}),
     ("unet", "v3", "v3", {}),
+    ("unet", "v3_layernorm", "v3", dict(norm="layernorm")),
+    ("unet", "v3_matmulnorm", "v3", dict(norm="matmul")),
+    ("unet", "v3_nonorm", "v3", dict(norm="none")),
     ("unet", "v4", "v4", {}),
+    ("unet", "v4_manualnorm", "v4", dict(norm="manual")),
+    ("unet", "v4_nonorm", "v4", dict(norm="none")),
     ("rgb_guidance", "v3", "v3", {}),
+    ("rgb_guidance", "v3_unshuffle", "v3", dict(unshuffle=4)),
     ("rgb_guidance", "v4", "v4", {}),
     ("refiner", "v4", "v4", {}),
 ]
 
 
-def main(out):
+def main(out, only=None):
     torch.manual_seed(0)
     torch.set_num_threads(2)
     os.makedirs(out, exist_ok=True)
     for name, variant, version, kw in CANDIDATES:
+        if only and name not in only:
+            continue
         net = build_one(name, version, **kw)
         if name == "rgb_guidance":  # zero-initialised outputs would make parity vacuous
             for z in (net.z_mid, net.z_up2, net.z_up1):
@@ -48,4 +56,4 @@ def main(out):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "/tmp/v4cand")
+    main(sys.argv[1] if len(sys.argv) > 1 else "/tmp/v4cand", sys.argv[2:])

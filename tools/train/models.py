@@ -52,7 +52,22 @@ class LayerNormGroupNorm(nn.Module):
         return y * self.weight.view(1, c, 1, 1) + self.bias.view(1, c, 1, 1)
 
 
-NORMS = {"manual": ManualGroupNorm, "layernorm": LayerNormGroupNorm}
+class MatMulGroupNorm(ManualGroupNorm):
+    """GroupNorm whose two means (of x and of its squared deviation) are MatMuls with a constant
+    1/K column instead of ReduceMean: tract runs MatMul through its packed kernels and its
+    ReduceMean through a generic loop. Numerically == nn.GroupNorm (to float rounding)."""
+
+    def forward(self, x):
+        n, c, h, w = x.shape
+        k = (c // self.g) * h * w
+        avg = torch.full((k, 1), 1.0 / k, dtype=x.dtype)
+        y = x.reshape(n, self.g, k)
+        d = y - torch.matmul(y, avg)
+        y = d / torch.sqrt(torch.matmul(d * d, avg) + self.eps)
+        return y.reshape(n, c, h, w) * self.weight.view(1, c, 1, 1) + self.bias.view(1, c, 1, 1)
+
+
+NORMS = {"matmul": MatMulGroupNorm, "manual": ManualGroupNorm, "layernorm": LayerNormGroupNorm, "none": lambda groups, ch: nn.Identity()}
 
 
 def gn(ch, norm="manual"):
@@ -409,7 +424,7 @@ class Refiner(nn.Module):
     (32x64, 16x32) with a skip, depth_to_space(4) out, predicting a correction of its input:
     out = denorm(clamp(norm(radar) + f, -1, 1))."""
 
-    def __init__(self, ch=(32, 48), blocks=(1, 3)):
+    def __init__(self, ch=(24, 32), blocks=(1, 4)):
         super().__init__()
         c0, c1 = ch
         self.inp = nn.Sequential(SpaceToDepth(4), conv(16, c0), nn.ReLU(), *[Block(c0, c0) for _ in range(blocks[0])])

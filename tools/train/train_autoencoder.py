@@ -35,6 +35,8 @@ def main():
     ap = C.parser(__doc__, steps=4000, bs=32, lr=2e-3)
     ap.add_argument("--crop", type=int, nargs=2, default=(64, 128), help="0 0 = whole frames")
     a = ap.parse_args()
+    if C.already_done(a, "autoencoder"):
+        return
     C.setup(a)
     s = D.open_split(a)
     enc, dec = build_one("vae_encoder"), build_one("vae_decoder")

@@ -20,6 +20,8 @@ from losses import depth_loss  # noqa: E402
 
 def main():
     a = C.parser(__doc__, steps=6000, bs=16, lr=1e-3).parse_args()
+    if C.already_done(a, "refiner"):
+        return
     C.setup(a)
     s = D.open_split(a)
     rp, _, _ = cache_conditions.load(a.ckpt)

@@ -18,6 +18,8 @@ from losses import depth_loss  # noqa: E402
 
 def main():
     a = C.parser(__doc__, steps=6000, bs=16, lr=2e-3).parse_args()
+    if C.already_done(a, "rgb_depth"):
+        return
     C.setup(a)
     s = D.open_split(a)
     net = build_one("rgb_depth")

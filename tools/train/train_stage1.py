@@ -16,6 +16,8 @@ from losses import depth_loss  # noqa: E402
 
 def main():
     a = C.parser(__doc__, steps=6000, bs=8, lr=1e-3).parse_args()
+    if C.already_done(a, "stage1"):
+        return
     C.setup(a)
     s = D.open_split(a)
     net = build_one("radar_depth")

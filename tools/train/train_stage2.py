@@ -31,6 +31,8 @@ def main():
     ap.add_argument("--p-zero", type=float, default=0.5)
     ap.add_argument("--p-black", type=float, default=0.05)
     a = ap.parse_args()
+    if C.already_done(a, "stage2"):
+        return
     C.setup(a)
     s = D.open_split(a)
     _, z0_all, zc_all = cache_conditions.load(a.ckpt)
