@@ -10,8 +10,8 @@ depth in metres, f32 [128, 256] (REP 118), the contract of docs/models.md.
 - a TorchScript file (`torch.jit.save`, `format = "torchscript"`): any architecture that
   maps a [1, 64, 2, 8, 256, 2] spectrum to [1, 1, 128, 256] metres; or
 - a state dict (`torch.save(net.state_dict())`, `format = "state_dict"`) of
-  `tools/train/models.py`'s `RadarDepth` with the training config's sizes (what
-  `tools/train/train_stage1.py` writes).
+  `tools/train/models.py`'s `RadarDepth` with the sizes of one of `tools/train/config.py`'s
+  versions (v3, as shipped, or v4: what `tools/train/train_stage1.py` writes).
 
 The spectrum arrives as a read-only numpy view of shared memory; `torch.from_numpy`
 wraps it without a copy on the CPU (the one copy on a GPU is the upload), and the depth is
@@ -59,10 +59,19 @@ def load(path, fmt, device, torch):
     else:
         train = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tools", "train")
         sys.path.insert(0, train)
-        import config  # tools/train/config.py: the shipped architecture's sizes
+        import config  # tools/train/config.py: the sizes of each version (v3 shipped, v4)
 
-        net = config.build()["radar_depth"]
-        net.load_state_dict(torch.load(path, map_location="cpu"))
+        state = torch.load(path, map_location="cpu")
+        for version in config.VERSIONS:  # the version whose structure the state dict fits
+            net = config.build_one("radar_depth", version)
+            try:
+                net.load_state_dict(state)
+                break
+            except RuntimeError:
+                continue
+        else:
+            raise gf.ConfigurationError(f"{path} is a state dict of none of tools/train's RadarDepth "
+                                        f"versions ({', '.join(config.VERSIONS)})")
         net = net.to(device)
     return net.eval()
 
