@@ -6,14 +6,19 @@
 
 #![warn(missing_docs)]
 
+pub mod building_radar;
 pub mod cli;
+pub mod clutter;
 pub mod config;
 pub mod dca1000;
+pub mod ghosts;
 pub mod lanes;
 mod node;
 pub mod recording;
 pub mod sim;
+pub mod variation;
 
+pub use building_radar::BuildingRadar;
 pub use config::FmcwConfig;
 pub use lanes::LaneOrder;
 pub use node::{RadarParams, contract, run};

@@ -13,10 +13,11 @@
 //! contract does not depend on it) and `lane_order` how a capture's int16 words pair up
 //! into I and Q (see [`crate::lanes`]).
 
+use crate::BuildingRadar;
 use crate::dca1000::monitor::{Counts, Monitor};
 use crate::dca1000::{self, Assembler, Control, Datagrams};
 use crate::recording::Recording;
-use crate::sim::{self, SimParams, Synthesizer};
+use crate::sim::{SimParams, Synthesizer};
 use crate::{FmcwConfig, LaneOrder};
 use gradeflow_core::prelude::*;
 use gradeflow_scene::Building;
@@ -47,7 +48,7 @@ pub struct RadarParams {
     /// sim: scene time per frame id
     #[param(above = 0.0, default = 10.0)]
     pub scene_fps: f64,
-    /// sim: thermal noise per I/Q in ADC counts
+    /// sim: thermal noise per I/Q in ADC counts (each building's radar draws its own within ±3 dB)
     #[param(min = 0.0, default = SimParams::default().noise)]
     pub noise: f64,
     /// replay: red-rover radar directory or DCA1000 .bin
@@ -171,11 +172,14 @@ fn shape(cfg: &FmcwConfig) -> Vec<u64> {
 
 fn run_sim(ctx: &mut NodeContext, p: &RadarParams, cfg: &FmcwConfig) -> Result<()> {
     let (seed, scene_fps) = (p.building, p.scene_fps);
-    let params = SimParams {
-        noise: p.noise,
-        ..SimParams::default()
-    };
     let building = Building::generate(seed);
+    let radar = BuildingRadar::new(
+        &building,
+        &SimParams {
+            noise: p.noise,
+            ..SimParams::default()
+        },
+    );
     let synth = Synthesizer::new(cfg.clone());
     let out = ctx.output("raw")?;
     let shape = shape(cfg);
@@ -183,10 +187,10 @@ fn run_sim(ctx: &mut NodeContext, p: &RadarParams, cfg: &FmcwConfig) -> Result<(
     let mut clipped = 0;
     while let Some(meta) = ctx.next_frame(&mut pacer) {
         let scene = building.snapshot(meta.frame_id, scene_fps, cfg.max_range() as f32 + 1.0);
-        let points = sim::scatterers(&scene, cfg, &params);
+        let points = radar.scatterers(&scene, cfg);
         let noise_seed = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ meta.frame_id;
         out.publish_typed::<Complex32>(meta, &shape, |buf| {
-            let report = synth.synthesize(&points, params.noise, noise_seed, buf);
+            let report = synth.synthesize(&points, radar.params().noise, noise_seed, buf);
             if report.clipped > 0 {
                 clipped += report.clipped;
                 tracing::warn!(

@@ -14,7 +14,7 @@
 
 use crate::config::{C, FmcwConfig, element_phase};
 use faer::{Accum, MatMut, MatRef, Par, c32};
-use gradeflow_scene::{Ray, Snapshot, Vec3};
+use gradeflow_scene::{Pose, Ray, Snapshot, Vec3};
 use num_complex::Complex64;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -109,6 +109,39 @@ pub fn point_target(
     }
 }
 
+/// Where a world point lies as the radar sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sight {
+    /// Distance from the rig, m.
+    pub range: f64,
+    /// Unit direction from the rig, world coordinates.
+    pub dir: Vec3,
+    /// Direction cosine u (as [`Scatterer::u`]).
+    pub u: f64,
+    /// Direction cosine w (as [`Scatterer::w`]).
+    pub w: f64,
+    /// Whether it lies in the ray grid's field of view, in front of the rig.
+    pub in_view: bool,
+}
+
+/// How the rig at `pose` sees the world point `at`, with `p`'s field of view.
+pub fn sight(pose: &Pose, at: Vec3, p: &SimParams) -> Sight {
+    let d = at - pose.position;
+    let range = d.length();
+    let dir = d / range.max(1e-6);
+    let s = pose.to_sensor(dir);
+    let (az, el) = (s.x.atan2(s.y) as f64, (s.z as f64).clamp(-1.0, 1.0).asin());
+    Sight {
+        range: range as f64,
+        dir,
+        u: s.x as f64,
+        w: s.z as f64,
+        in_view: s.y > 0.0
+            && az.abs() <= p.fov_az_deg.to_radians()
+            && el.abs() <= p.fov_el_deg.to_radians(),
+    }
+}
+
 /// Cheap deterministic hash → phase in [0, 2π), so a patch keeps its speckle phase.
 fn hash_phase(parts: [u64; 4]) -> f64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -119,9 +152,32 @@ fn hash_phase(parts: [u64; 4]) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64 * TAU
 }
 
-/// Scatterers seen by the radar in `scene`: one per ray of the field-of-view grid that
-/// hits a surface within the unambiguous range.
+/// A surface patch a ray of the field-of-view grid hit: its scatterer and, for the second
+/// bounce ([`crate::ghosts`]), where it is and what it belongs to.
+#[derive(Debug, Clone, Copy)]
+pub struct Patch {
+    /// The patch as the radar sees it directly.
+    pub scatterer: Scatterer,
+    /// Where the ray hit, world coordinates, m.
+    pub at: Vec3,
+    /// Index of the object hit, in the snapshot's `objects`.
+    pub object: u32,
+    /// The patch's radar cross-section, m² (σ⁰ times its area).
+    pub rcs: f64,
+}
+
+/// Everything the radar receives from `scene`: the patches the ray grid hits
+/// ([`patches`]) and their multipath ghosts ([`crate::ghosts::ghosts`]).
 pub fn scatterers(scene: &Snapshot, cfg: &FmcwConfig, p: &SimParams) -> Vec<Scatterer> {
+    let patches = patches(scene, cfg, p);
+    let mut out: Vec<Scatterer> = patches.iter().map(|h| h.scatterer).collect();
+    out.extend(crate::ghosts::ghosts(scene, &patches, cfg, p));
+    out
+}
+
+/// The patches seen by the radar in `scene`: one per ray of the field-of-view grid that
+/// hits a surface within the unambiguous range.
+pub fn patches(scene: &Snapshot, cfg: &FmcwConfig, p: &SimParams) -> Vec<Patch> {
     let pose = scene.pose;
     let max_range = cfg.max_range() * 0.98;
     let (az_half, el_half) = (p.fov_az_deg.to_radians(), p.fov_el_deg.to_radians());
@@ -157,15 +213,20 @@ pub fn scatterers(scene: &Snapshot, cfg: &FmcwConfig, p: &SimParams) -> Vec<Scat
                 q(at.x) ^ (q(at.y) << 21),
                 q(at.z),
             ]);
-            out.push(point_target(
-                p,
-                range,
-                u,
-                w,
+            out.push(Patch {
+                scatterer: point_target(
+                    p,
+                    range,
+                    u,
+                    w,
+                    rcs,
+                    rel_velocity.dot(ray.dir) as f64,
+                    phase,
+                ),
+                at,
+                object: hit.object,
                 rcs,
-                rel_velocity.dot(ray.dir) as f64,
-                phase,
-            ));
+            });
         }
     }
     out

@@ -4,9 +4,9 @@
 use anyhow::Result;
 use clap::Args;
 use gradeflow_fft::Complex32;
-use gradeflow_radar::FmcwConfig;
 use gradeflow_radar::dca1000::fake::{FakeDca1000, Faults};
 use gradeflow_radar::sim::{self, SimParams, Synthesizer};
+use gradeflow_radar::{BuildingRadar, FmcwConfig};
 use gradeflow_scene::Building;
 use std::net::SocketAddr;
 use std::process::ExitCode;
@@ -38,7 +38,7 @@ pub fn run(a: FakeArgs) -> Result<ExitCode> {
     let cfg = FmcwConfig::grt_indoor();
     let building = Building::generate(a.building);
     let synth = Synthesizer::new(cfg.clone());
-    let params = SimParams::default();
+    let radar = BuildingRadar::new(&building, &SimParams::default());
     let n = cfg.frame_shape().iter().product::<usize>();
     let mut frame = vec![Complex32::new(0.0, 0.0); n];
     let mut words = vec![0i16; 2 * n];
@@ -53,8 +53,8 @@ pub fn run(a: FakeArgs) -> Result<ExitCode> {
     for f in 0..a.frames {
         let scene = building.snapshot(f, 10.0, cfg.max_range() as f32 + 1.0);
         synth.synthesize(
-            &sim::scatterers(&scene, &cfg, &params),
-            params.noise,
+            &radar.scatterers(&scene, &cfg),
+            radar.params().noise,
             f,
             &mut frame,
         );

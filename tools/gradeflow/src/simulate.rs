@@ -8,8 +8,8 @@ use gradeflow_camera::{Camera, Intrinsics};
 use gradeflow_dataset::format::{CameraMeta, FORMAT, Meta, RadarKind, RadarMeta, SmokeMeta};
 use gradeflow_dataset::writer::{Frame, Radar, SplitWriter};
 use gradeflow_fft::{Complex32, Config, Processor, Representation};
-use gradeflow_radar::FmcwConfig;
 use gradeflow_radar::sim::{self, SimParams, Synthesizer};
+use gradeflow_radar::{BuildingRadar, FmcwConfig};
 use gradeflow_scene::Building;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -118,17 +118,19 @@ pub fn run(a: SimulateArgs) -> Result<ExitCode> {
     let mut spectrum = vec![0f32; processor.output_len() * 2];
     let per_building = n.div_ceil(a.buildings);
     let mut building = Building::generate(a.first_building);
+    let mut radar = BuildingRadar::new(&building, &params);
     for i in 0..n {
         let b = a.first_building + i / per_building;
         if building.seed != b {
             building = Building::generate(b);
+            radar = BuildingRadar::new(&building, &params);
         }
         let frame_id = (i % per_building) * a.stride;
         let scene = building.snapshot(frame_id, 10.0, cfg.max_range() as f32 + 1.0);
-        let points = sim::scatterers(&scene, &cfg, &params);
+        let points = radar.scatterers(&scene, &cfg);
         synth.synthesize(
             &points,
-            params.noise,
+            radar.params().noise,
             b.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame_id,
             &mut frame,
         );
