@@ -483,11 +483,17 @@ fn clutter_is_fixed_per_building_near_its_surfaces_and_shows_in_the_range_profil
     let cfg = FmcwConfig::grt_indoor();
     let (a, b) = (Building::generate(3), Building::generate(4));
     let clutter = Clutter::generate(&a);
-    assert_eq!(clutter, Clutter::generate(&a), "same seed, same clutter");
-    assert_ne!(
-        clutter,
-        Clutter::generate(&b),
+    assert!(clutter == Clutter::generate(&a), "same seed, same clutter");
+    assert!(
+        clutter != Clutter::generate(&b),
         "another building, other clutter"
+    );
+    let mut same_plan_other_seed = a.clone();
+    same_plan_other_seed.seed = 99;
+    // (Compared without printing: the clutter is hundreds of points.)
+    assert!(
+        clutter != Clutter::generate(&same_plan_other_seed),
+        "the seed, not only the plan, draws the clutter"
     );
     // As many as the surface area says, each just off a wall, the floor or the ceiling.
     let surfaces: Vec<Aabb> = a
