@@ -4,6 +4,7 @@
 
 use gradeflow_core::prelude::*;
 use gradeflow_core::testing::{NodeTest, Run};
+use gradeflow_radar::variation::UnitVariation;
 use gradeflow_radar::{FmcwConfig, contract, run};
 use num_complex::Complex32;
 use std::f64::consts::TAU;
@@ -59,7 +60,9 @@ fn noise_is_thermal_with_the_params_sigma_and_the_scene_is_deterministic() -> Re
         "the same (building, frame) gives the same frame"
     );
     // The difference is the noise, rounded: per I and per Q, zero mean and σ² + 1/6 (two
-    // independent roundings) within 2 %.
+    // independent roundings) within 2 %, σ being the param scaled by the noise floor that
+    // building 2's radar drew.
+    let sigma = 8.0 * 10f64.powf(UnitVariation::draw(2).noise_db / 20.0);
     let d: Vec<f64> = noisy[0]
         .iter()
         .zip(&clean[0])
@@ -69,8 +72,8 @@ fn noise_is_thermal_with_the_params_sigma_and_the_scene_is_deterministic() -> Re
     let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64;
     assert!(mean.abs() < 0.05, "mean {mean}");
     assert!(
-        (var.sqrt() / (64.0f64 + 1.0 / 6.0).sqrt() - 1.0).abs() < 0.02,
-        "σ = {}",
+        (var.sqrt() / (sigma * sigma + 1.0 / 6.0).sqrt() - 1.0).abs() < 0.02,
+        "σ = {}, expected {sigma}",
         var.sqrt()
     );
     let other = frames(
