@@ -131,8 +131,9 @@ pub struct Timing {
 pub struct Diffusion<M> {
     encoder: M,
     decoder: M,
-    unet: M,
-    ddim: Ddim,
+    /// The U-Net and its sampler; `None` for 0 steps, which decodes z_c as it is
+    /// (D(E(radar_depth)), the `decoded_radar` control that isolates the autoencoder).
+    denoiser: Option<(M, Ddim)>,
     normalization: DepthNormalization,
     depth: [usize; 2],
     latent_len: usize,
@@ -151,14 +152,12 @@ pub type DepthDiffusion = Diffusion<Model>;
 
 impl CheckedModels {
     /// Read the files and check the models against each other and the contract, without
-    /// optimising them.
+    /// optimising them. `steps = 0` reads only the autoencoder: the U-Net and the scheduler
+    /// are not needed to decode z_c.
     pub fn read(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
-        let config = SchedulerConfig::from_file(&files.scheduler_config)?;
-        let ddim = Ddim::new(config, steps)?;
         let normalization = DepthNormalization::from_file(&files.depth_normalization)?;
         let encoder = ModelFile::read(&files.vae_encoder)?;
         let decoder = ModelFile::read(&files.vae_decoder)?;
-        let unet = ModelFile::read(&files.unet)?;
 
         let input = encoder.expect_input("depth", &[Some(1), Some(1), None, None])?;
         let depth = [input.shape[2], input.shape[3]];
@@ -168,6 +167,23 @@ impl CheckedModels {
         let exact = |s: &[usize]| s.iter().map(|&d| Some(d)).collect::<Vec<_>>();
         decoder.expect_input("latent", &exact(&latent.shape))?;
         decoder.expect_output("depth", &exact(&input.shape))?;
+        let mut models = Diffusion {
+            encoder,
+            decoder,
+            denoiser: None,
+            normalization,
+            depth,
+            latent_len: latent.len(),
+            sample_index: 0,
+            timestep_index: 0,
+            guidance: Vec::new(),
+            zero_guidance: Vec::new(),
+        };
+        if steps == 0 {
+            return Ok(models);
+        }
+        let ddim = Ddim::new(SchedulerConfig::from_file(&files.scheduler_config)?, steps)?;
+        let unet = ModelFile::read(&files.unet)?;
         let (c, h, w) = (latent.shape[1], latent.shape[2], latent.shape[3]);
         unet.expect_input("sample", &[Some(1), Some(2 * c), Some(h), Some(w)])?;
         unet.expect_input("timestep", &[Some(1)])?;
@@ -187,20 +203,12 @@ impl CheckedModels {
                 }
             }
         }
-        let zero_guidance = guidance.iter().map(|(_, s)| vec![0.0; s.len()]).collect();
-        Ok(Diffusion {
-            zero_guidance,
-            sample_index: index("sample"),
-            timestep_index: index("timestep"),
-            encoder,
-            decoder,
-            unet,
-            ddim,
-            normalization,
-            depth,
-            latent_len: latent.len(),
-            guidance,
-        })
+        models.zero_guidance = guidance.iter().map(|(_, s)| vec![0.0; s.len()]).collect();
+        models.sample_index = index("sample");
+        models.timestep_index = index("timestep");
+        models.guidance = guidance;
+        models.denoiser = Some((unet, ddim));
+        Ok(models)
     }
 
     /// Make the models runnable on `backend`.
@@ -208,8 +216,10 @@ impl CheckedModels {
         Ok(Diffusion {
             encoder: self.encoder.into_model(backend)?,
             decoder: self.decoder.into_model(backend)?,
-            unet: self.unet.into_model(backend)?,
-            ddim: self.ddim,
+            denoiser: match self.denoiser {
+                Some((unet, ddim)) => Some((unet.into_model(backend)?, ddim)),
+                None => None,
+            },
             normalization: self.normalization,
             depth: self.depth,
             latent_len: self.latent_len,
@@ -237,9 +247,12 @@ impl<M> Diffusion<M> {
         self.guidance.iter().map(|(_, s)| s.len()).sum()
     }
 
-    /// The DDIM timesteps a refinement evaluates the U-Net at, from the noisiest.
+    /// The DDIM timesteps a refinement evaluates the U-Net at, from the noisiest; none for
+    /// 0 steps.
     pub fn timesteps(&self) -> &[usize] {
-        self.ddim.timesteps()
+        self.denoiser
+            .as_ref()
+            .map_or(&[], |(_, ddim)| ddim.timesteps())
     }
 }
 
@@ -256,7 +269,8 @@ impl DepthDiffusion {
 
     /// Refine `radar_depth` (metres, `[H, W]`) into `out` (metres). `guidance` is the packed
     /// residuals of the RGB branch; `None` runs radar-only diffusion (zero residuals). The
-    /// result depends only on the inputs and `seed`.
+    /// result depends only on the inputs and `seed`. With 0 steps the conditioning latent
+    /// is decoded as it is, and guidance is refused: nothing would use it.
     pub fn refine(
         &mut self,
         radar_depth: &[f32],
@@ -272,6 +286,11 @@ impl DepthDiffusion {
                 radar_depth.len(),
                 out.len()
             )));
+        }
+        if guidance.is_some() && self.denoiser.is_none() {
+            return Err(DiffusionError::Input(
+                "guidance given to 0 steps, which decode the radar latent without the U-Net".into(),
+            ));
         }
         if let Some(g) = guidance
             && g.len() != self.guidance_len()
@@ -290,6 +309,12 @@ impl DepthDiffusion {
             .collect();
         let cond = self.encoder.run(&[&normalized])?.swap_remove(0);
         timing.encode = start.elapsed();
+        let Some((unet, ddim)) = self.denoiser.as_mut() else {
+            let start = Instant::now();
+            self.decode_into(&cond, out)?;
+            timing.decode = start.elapsed();
+            return Ok(timing);
+        };
 
         let start = Instant::now();
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
@@ -307,26 +332,32 @@ impl DepthDiffusion {
         }
         let mut sample = vec![0.0f32; 2 * self.latent_len];
         sample[self.latent_len..].copy_from_slice(&cond);
-        for &t in self.ddim.timesteps() {
+        for &t in ddim.timesteps() {
             sample[..self.latent_len].copy_from_slice(&latent);
             let timestep = [t as f32];
-            let mut feed: Vec<&[f32]> = vec![&[]; self.unet.inputs().len()];
+            let mut feed: Vec<&[f32]> = vec![&[]; unet.inputs().len()];
             feed[self.sample_index] = &sample;
             feed[self.timestep_index] = &timestep;
             for ((i, _), part) in self.guidance.iter().zip(&parts) {
                 feed[*i] = part;
             }
-            let model_output = self.unet.run(&feed)?.swap_remove(0);
-            self.ddim.step(&model_output, t, &mut latent);
+            let model_output = unet.run(&feed)?.swap_remove(0);
+            ddim.step(&model_output, t, &mut latent);
         }
         timing.denoise = start.elapsed();
 
         let start = Instant::now();
-        let decoded = self.decoder.run(&[&latent])?.swap_remove(0);
+        self.decode_into(&latent, out)?;
+        timing.decode = start.elapsed();
+        Ok(timing)
+    }
+
+    /// Decode `latent` into `out` (metres).
+    fn decode_into(&mut self, latent: &[f32], out: &mut [f32]) -> Result<(), DiffusionError> {
+        let decoded = self.decoder.run(&[latent])?.swap_remove(0);
         for (o, d) in out.iter_mut().zip(&decoded) {
             *o = self.normalization.denormalize(*d);
         }
-        timing.decode = start.elapsed();
-        Ok(timing)
+        Ok(())
     }
 }

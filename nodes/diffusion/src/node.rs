@@ -16,8 +16,9 @@ pub struct DiffusionParams {
     /// depth_normalization.json
     #[param(path, default = "models/grade-sim")]
     pub models: PathBuf,
-    /// DDIM steps
-    #[param(min = 1.0, default = 8)]
+    /// DDIM steps; 0: no U-Net, the radar depth encoded and decoded only (D(E(radar_depth)),
+    /// the `decoded_radar` control), which takes no guidance
+    #[param(min = 0.0, default = 8)]
     pub steps: usize,
     /// noise seed; each frame draws from (seed, frame id)
     #[param(min = 0.0, default = 0)]
@@ -75,6 +76,12 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
     })?;
     let [h, w] = models.depth_shape();
     entry.expect_input_shape("radar_depth", &[h, w])?;
+    if steps == 0 && entry.upstream("guidance").is_some() {
+        return Err(Refusal::param(
+            "steps",
+            "0 steps decode the radar latent without the U-Net, so `guidance` would be ignored: disconnect it or give steps ≥ 1",
+        ));
+    }
     if entry.upstream("guidance").is_some() {
         entry.expect_input_shape("guidance", &[models.guidance_len()])?;
         entry.unpacks_input(
@@ -112,7 +119,7 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
     let [h, w] = diffusion.depth_shape();
     let guided = ctx.upstream("guidance").is_some();
     tracing::info!(
-        "{} DDIM steps at timesteps {:?}; {}",
+        "{} DDIM steps at timesteps {:?} (0: D(E(radar_depth)), no U-Net); {}",
         steps,
         diffusion.timesteps(),
         if guided { "RGB-guided" } else { "radar only" }

@@ -155,6 +155,59 @@ fn guidance_steers_a_frame_and_a_frame_without_it_is_radar_only_and_degraded() -
     Ok(())
 }
 
+/// `steps = 0` is D(E(radar_depth)): the shipped encoder and decoder run one after the
+/// other on the normalised radar depth, with no noise (every frame and seed the same).
+#[test]
+fn zero_steps_encode_and_decode_only() -> Result<()> {
+    let radar = radar_depth();
+    let ran = start(
+        node(&DEPTH)
+            .param("steps", 0)
+            .param("seed", 5)
+            .feed_slice("radar_depth", meta(3), &DEPTH, &radar)
+            .feed_slice("radar_depth", meta(4), &DEPTH, &radar)
+            .end("radar_depth"),
+    )?;
+    let out = ran.frames("depth")?;
+    assert_eq!(out.len(), 2);
+    let range = DepthNormalization::from_file(&models().join("depth_normalization.json")).unwrap();
+    let model = |name: &str| {
+        gradeflow_onnx::ModelFile::read(&models().join(name))
+            .unwrap()
+            .into_model(&Backend::Tract)
+            .unwrap()
+    };
+    let normalised: Vec<f32> = radar.iter().map(|&d| range.normalize(d)).collect();
+    let latent = model("vae_encoder.onnx")
+        .run(&[&normalised])
+        .unwrap()
+        .swap_remove(0);
+    let decoded: Vec<f32> = model("vae_decoder.onnx").run(&[&latent]).unwrap()[0]
+        .iter()
+        .map(|&x| range.denormalize(x))
+        .collect();
+    for frame in out.iter() {
+        assert_eq!(frame.as_slice::<f32>()?, decoded);
+    }
+    let mut eight =
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, &Backend::Tract).unwrap();
+    assert_ne!(
+        decoded,
+        refined(&mut eight, &radar, None, 5, 3),
+        "the U-Net is skipped"
+    );
+    let mut zero =
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 0, &Backend::Tract).unwrap();
+    assert!(zero.timesteps().is_empty());
+    let mut sink = vec![0.0; H * W];
+    let g = vec![0.0; K as usize];
+    assert!(
+        zero.refine(&radar, Some(&g), 0, &mut sink).is_err(),
+        "guidance at 0 steps"
+    );
+    Ok(())
+}
+
 /// The message of a refusal at start, which is never restarted into.
 fn refused(test: NodeTest) -> String {
     match start(test.end("radar_depth")) {
@@ -179,8 +232,16 @@ fn params_and_ports_that_do_not_fit_the_models_are_refused_naming_the_key() {
         steps.contains("param \"steps\"") && steps.contains("1000"),
         "{steps}"
     );
-    let zero = refused(node(&DEPTH).param("steps", 0));
-    assert!(zero.contains("steps"), "{zero}");
+    // 0 steps decode without the U-Net: guidance would be ignored, so it is refused.
+    let zero = refused(
+        node(&DEPTH)
+            .param("steps", 0)
+            .input("guidance", DType::F32, fixed(&[K])),
+    );
+    assert!(
+        zero.contains("param \"steps\"") && zero.contains("disconnect"),
+        "{zero}"
+    );
     // Another model directory's files: the encoder's input does not fit.
     let dir = tempfile::tempdir().unwrap();
     for f in std::fs::read_dir(models()).unwrap() {
