@@ -213,6 +213,9 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
             condition,
             ir,
             beta,
+            // The split's facts: `gradeflow eval` adds them, this node does not know them.
+            building: None,
+            episode: None,
             methods: frame,
         };
         let report = FrameReport {

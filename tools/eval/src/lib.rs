@@ -8,6 +8,7 @@
 
 pub mod bootstrap;
 pub mod condition;
+pub mod episode;
 pub mod error;
 pub mod metric;
 pub mod paired;
@@ -19,6 +20,7 @@ pub mod results;
 pub mod table;
 
 pub use condition::{Condition, Group};
+pub use episode::Block;
 pub use error::EvalError;
 pub use metric::{Metric, MetricValues};
 pub use quartiles::Quartiles;

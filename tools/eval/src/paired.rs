@@ -30,15 +30,25 @@ pub fn pair_of(methods: &[String], spec: &str) -> Result<(usize, usize), EvalErr
 /// One row per pair and group: frames, the ratio of A's mean to B's per metric with its
 /// 95 % bootstrap interval, and the frames on which A's MAE is higher than B's.
 pub fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> Table {
-    let mut csv = String::from("a,b,condition,frames,a_mae_higher");
+    let mut csv = String::from("a,b,condition,frames,buildings,episodes,a_mae_higher");
     for k in Metric::ALL {
         let _ = write!(csv, ",{k}_ratio,{k}_lo,{k}_hi");
     }
     csv.push('\n');
     let mut md = String::from(
-        "A/B: A's mean over the frames divided by B's, on the same frames; 95 % bootstrap interval (2,000 resamples of frames) in brackets. `MAE higher`: frames on which A's MAE exceeds B's.\n\n",
+        "A/B: A's mean over the frames divided by B's, on the same frames; 95 % block-bootstrap interval in brackets (2,000 resamples of whole (building, smoke episode) blocks; of single frames where the records name no building). `MAE higher`: frames on which A's MAE exceeds B's.\n\n",
     );
-    markdown_header(&mut md, &["A / B", "condition", "frames", "MAE higher"]);
+    markdown_header(
+        &mut md,
+        &[
+            "A / B",
+            "condition",
+            "frames",
+            "buildings",
+            "episodes",
+            "MAE higher",
+        ],
+    );
     for &(a, b) in pairs {
         let (na, nb) = (&r.methods[a], &r.methods[b]);
         // Rows by frame id: pairing goes by frame, whatever order the rows came in.
@@ -65,14 +75,18 @@ pub fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> Table {
                     matches!((value(i, Metric::Mae), value(j, Metric::Mae)), (Some(x), Some(y)) if x > y)
                 })
                 .count();
+            let counts = r.counts(a, g);
+            let counts = format!("{},{}", counts.buildings, counts.episodes);
             let (cells_csv, cells_md): (Vec<String>, Vec<String>) = Metric::ALL
                 .into_iter()
                 .map(|k| {
-                    let values: Vec<(f64, f64)> = both
+                    let (values, blocks): (Vec<_>, Vec<_>) = both
                         .iter()
-                        .filter_map(|&(i, j)| Some((value(i, k)?, value(j, k)?)))
-                        .collect();
-                    match bootstrap::ratio_of_means(&values, RESAMPLES, bootstrap::SEED) {
+                        .filter_map(|&(i, j)| {
+                            Some(((value(i, k)?, value(j, k)?), r.rows[i].block_key()))
+                        })
+                        .unzip();
+                    match bootstrap::ratio_of_means(&values, &blocks, RESAMPLES, bootstrap::SEED) {
                         Some(c) => (
                             format!("{:.4},{:.4},{:.4}", c.point, c.lo, c.hi),
                             format!("{:.3} [{:.3}–{:.3}]", c.point, c.lo, c.hi),
@@ -83,16 +97,17 @@ pub fn paired_tables(r: &Results, pairs: &[(usize, usize)]) -> Table {
                 .unzip();
             let _ = writeln!(
                 csv,
-                "{na},{nb},{},{},{higher},{}",
+                "{na},{nb},{},{},{counts},{higher},{}",
                 g.name(),
                 both.len(),
                 cells_csv.join(",")
             );
             let _ = writeln!(
                 md,
-                "| {na} / {nb} | {} | {} | {higher} | {} |",
+                "| {na} / {nb} | {} | {} | {} | {higher} | {} |",
                 g.name(),
                 both.len(),
+                counts.replace(',', " | "),
                 cells_md.join(" | ")
             );
         }
@@ -127,6 +142,7 @@ mod tests {
                     frame: f,
                     condition,
                     beta: 0.1,
+                    block: None,
                     values: mae(if m == 0 { factor * b } else { b }),
                 });
             }
@@ -140,16 +156,52 @@ mod tests {
         let t = paired_tables(&r, &[pair_of(&r.methods, "a:b").unwrap()]);
         let heavy = t.csv.lines().find(|l| l.starts_with("a,b,heavy,")).unwrap();
         assert!(
-            heavy.starts_with("a,b,heavy,50,50,1.1000,1.1000,1.1000,n/a"),
+            heavy.starts_with("a,b,heavy,50,0,0,50,1.1000,1.1000,1.1000,n/a"),
             "{heavy}"
         );
         assert!(!t.csv.contains(",clear,"), "no clear frames: {}", t.csv);
         assert!(
             t.markdown
-                .contains("| a / b | smoke | 50 | 50 | 1.100 [1.100–1.100] |"),
+                .contains("| a / b | smoke | 50 | 0 | 0 | 50 | 1.100 [1.100–1.100] |"),
             "{}",
             t.markdown
         );
+    }
+
+    /// Frames in blocks of 10 of two buildings, A = 2B on one block in two and A = B on
+    /// the others: the rows count the blocks, and resampling whole blocks widens the
+    /// interval against the same frames resampled one by one.
+    #[test]
+    fn blocks_are_counted_and_resampled_whole() {
+        let interval = |blocked: bool| {
+            let mut r = two_methods(100, 1.0, Condition::Heavy);
+            for row in &mut r.rows {
+                let episode = row.frame / 10;
+                if blocked {
+                    row.block = Some(crate::Block {
+                        building: 1000 + episode % 2,
+                        episode,
+                    });
+                }
+                if row.method == 0 && episode % 2 == 0 {
+                    let v = row.values.get(Metric::Mae).unwrap();
+                    row.values = mae(2.0 * v);
+                }
+            }
+            let t = paired_tables(&r, &[(0, 1)]);
+            let line = t
+                .csv
+                .lines()
+                .find(|l| l.starts_with("a,b,heavy,"))
+                .unwrap()
+                .to_string();
+            let cells: Vec<String> = line.split(',').map(String::from).collect();
+            let lo_hi: (f64, f64) = (cells[8].parse().unwrap(), cells[9].parse().unwrap());
+            (cells[4..6].join(","), lo_hi.1 - lo_hi.0)
+        };
+        let ((blocks, wide), (none, narrow)) = (interval(true), interval(false));
+        assert_eq!((blocks.as_str(), none.as_str()), ("2,10", "0,0"));
+        assert!(wide > 2.0 * narrow, "{wide} against {narrow}");
     }
 
     #[test]
@@ -165,7 +217,7 @@ mod tests {
         let t = paired_tables(&r, &[(0, 1)]);
         let all = t.csv.lines().find(|l| l.starts_with("a,b,all,")).unwrap();
         assert!(
-            all.starts_with("a,b,all,9,9,2.0000,2.0000,2.0000,"),
+            all.starts_with("a,b,all,9,0,0,9,2.0000,2.0000,2.0000,"),
             "{all}"
         );
     }
@@ -190,7 +242,7 @@ mod tests {
             .find(|l| l.starts_with("a,b,medium,"))
             .unwrap()
             .split(',')
-            .skip(5)
+            .skip(7)
             .take(3)
             .map(|c| c.parse().unwrap())
             .collect();

@@ -44,11 +44,26 @@ pub struct FrameRecord {
     pub ir: Option<f32>,
     /// Mean smoke extinction along the view (1/m).
     pub beta: Option<f32>,
+    /// The frame's building seed, from the split (`gradeflow eval` adds it after the run;
+    /// absent where the source is not a split).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub building: Option<u64>,
+    /// The frame's smoke episode ([`crate::episode`]), with `building`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub episode: Option<u64>,
     /// Per method, named after its input of the metrics node.
     pub methods: BTreeMap<String, FrameMetrics>,
 }
 
 impl FrameRecord {
+    /// The frame's bootstrap block, where the record has one.
+    pub fn block(&self) -> Option<crate::Block> {
+        Some(crate::Block {
+            building: self.building?,
+            episode: self.episode?,
+        })
+    }
+
     /// One line of `frames.jsonl`, without the newline. It goes through a JSON value, whose
     /// keys are sorted, so that lines read the same as those of earlier runs
     /// (`docs/eval/frames.jsonl`).
@@ -132,7 +147,18 @@ mod tests {
     #[test]
     fn a_record_without_smoke_reads_and_a_bad_one_says_which_key() {
         let r = FrameRecord::from_line(r#"{"frame":3,"condition":"clear","methods":{}}"#).unwrap();
-        assert_eq!((r.ir, r.beta), (None, None));
+        assert_eq!((r.ir, r.beta, r.block()), (None, None, None));
+        let with = FrameRecord::from_line(
+            r#"{"building":1006,"condition":"heavy","episode":4,"frame":3,"methods":{}}"#,
+        )
+        .unwrap();
+        let block = with.block().unwrap();
+        assert_eq!((block.building, block.episode), (1006, 4));
+        assert!(
+            with.to_line()
+                .unwrap()
+                .contains(r#""building":1006,"condition":"heavy","episode":4"#)
+        );
         let err = FrameRecord::from_line(r#"{"frame":3,"condition":"foggy","methods":{}}"#)
             .unwrap_err()
             .to_string();

@@ -1,7 +1,8 @@
 //! Every frame's value of every metric, per method: the records of a `frames.jsonl` laid out
 //! for tabulating.
 
-use crate::{Condition, EvalError, FrameRecord, Metric, MetricValues};
+use crate::{Block, Condition, EvalError, FrameRecord, Group, Metric, MetricValues};
+use std::collections::BTreeSet;
 use std::path::Path;
 
 /// The rows of every method, with the method names they index.
@@ -24,8 +25,30 @@ pub struct Row {
     pub condition: Condition,
     /// Mean smoke extinction along the view (1/m), 0 without a reading.
     pub beta: f64,
+    /// The frame's building and smoke episode; `None` where the record has none.
+    pub block: Option<Block>,
     /// The method's metrics on the frame.
     pub values: MetricValues,
+}
+
+impl Row {
+    /// The row's bootstrap block: its (building, episode), or the frame alone where the
+    /// record names none (the i.i.d. bootstrap).
+    pub fn block_key(&self) -> (u64, u64) {
+        self.block
+            .map_or((u64::MAX, self.frame), |b| (b.building, b.episode))
+    }
+}
+
+/// How many independent-ish units a group of frames holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Counts {
+    /// Distinct buildings (0 where the records name none).
+    pub buildings: usize,
+    /// Distinct smoke episodes (0 where the records name none).
+    pub episodes: usize,
+    /// Frames.
+    pub frames: usize,
 }
 
 impl Results {
@@ -49,6 +72,7 @@ impl Results {
 
     /// Add one frame's rows, one per method.
     pub fn push(&mut self, record: FrameRecord) {
+        let block = record.block();
         for (name, metrics) in record.methods {
             let method = match self.methods.iter().position(|x| *x == name) {
                 Some(m) => m,
@@ -62,6 +86,7 @@ impl Results {
                 frame: record.frame,
                 condition: record.condition,
                 beta: record.beta.map_or(0.0, f64::from),
+                block,
                 values: metrics.values,
             });
         }
@@ -74,6 +99,25 @@ impl Results {
             .filter(|row| row.method == method && keep(row))
             .filter_map(|row| row.values.get(metric))
             .collect()
+    }
+
+    /// Buildings, episodes and frames of `method`'s rows in group `g`.
+    pub fn counts(&self, method: usize, g: Group) -> Counts {
+        let rows: Vec<&Row> = self
+            .rows
+            .iter()
+            .filter(|row| row.method == method && g.contains(row.condition))
+            .collect();
+        let blocks: BTreeSet<Block> = rows.iter().filter_map(|row| row.block).collect();
+        Counts {
+            buildings: blocks
+                .iter()
+                .map(|b| b.building)
+                .collect::<BTreeSet<_>>()
+                .len(),
+            episodes: blocks.len(),
+            frames: rows.len(),
+        }
     }
 
     /// Frames per method (every method scores every frame of an evaluation graph).
@@ -117,5 +161,9 @@ mod tests {
         assert_eq!(r.values(0, Metric::Ssim, |_| true), [0.5]);
         assert_eq!(r.values(1, Metric::Mae, |row| row.frame == 1), [4.0]);
         assert_eq!((r.frames(), r.rows[0].beta), (2, 0.25));
+        // No building in these records: each frame is its own block, and none is counted.
+        assert_eq!(r.rows[0].block_key(), (u64::MAX, 0));
+        let c = r.counts(0, Group::Heavy);
+        assert_eq!((c.buildings, c.episodes, c.frames), (0, 0, 2));
     }
 }

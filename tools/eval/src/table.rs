@@ -82,7 +82,33 @@ pub fn medians(r: &Results) -> Table {
             );
         }
     }
+    counts_table(r, &mut md);
     Table { csv, markdown: md }
+}
+
+/// What each group's frames amount to, under a table: buildings and smoke episodes are the
+/// units that vary independently, frames within an episode much less so.
+fn counts_table(r: &Results, md: &mut String) {
+    if r.methods.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "\nFrames per condition, with the buildings and (building, smoke episode) blocks they come from (0: the records name no building):\n\n| condition | frames | buildings | episodes |\n|---|---:|---:|---:|"
+    );
+    for g in Group::ALL {
+        let c = r.counts(0, g);
+        if c.frames > 0 {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                g.name(),
+                c.frames,
+                c.buildings,
+                c.episodes
+            );
+        }
+    }
 }
 
 #[cfg(test)]
@@ -120,6 +146,10 @@ mod tests {
                 frame: frame as u64,
                 condition,
                 beta: 0.0,
+                block: Some(crate::Block {
+                    building: 1000,
+                    episode: frame.min(1) as u64,
+                }),
                 values,
             });
         }
@@ -139,5 +169,12 @@ mod tests {
             "{}",
             t.markdown
         );
+        // Both heavy frames are one episode of one building.
+        assert!(
+            t.markdown.contains("| heavy | 2 | 1 | 1 |"),
+            "{}",
+            t.markdown
+        );
+        assert!(t.markdown.contains("| all | 3 | 1 | 2 |"), "{}", t.markdown);
     }
 }

@@ -7,6 +7,7 @@
 //! The statistics, tables and plots are `gradeflow-eval`'s; this module parses the arguments,
 //! runs the graph and writes the files.
 
+mod blocks;
 mod graph;
 
 use anyhow::{Context, Result, bail};
@@ -47,7 +48,9 @@ pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
         Some(p) => p.clone(),
         None => {
             let path = out.join("frames.jsonl");
-            graph::run_graph(&args, &out, &path)?;
+            if let Some(split) = graph::run_graph(&args, &out, &path)? {
+                blocks::annotate(&path, &split.dir, split.start)?;
+            }
             path
         }
     };

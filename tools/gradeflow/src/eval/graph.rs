@@ -24,8 +24,14 @@ fn nodes_running(g: &Graph, exec: &str) -> Vec<String> {
         .collect()
 }
 
+/// The split a dataset node replays: its directory and the index its frame 0 is.
+pub(super) struct Split {
+    pub dir: PathBuf,
+    pub start: u64,
+}
+
 /// The evaluation graph to run, and the split it replays (if it has a dataset node).
-fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph, Option<PathBuf>)> {
+fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph, Option<Split>)> {
     let mut g = Graph::load(&args.graph).map_err(|e| anyhow!("{e}"))?;
     let scorers = nodes_running(&g, METRICS_EXEC);
     let sources = nodes_running(&g, DATASET_EXEC);
@@ -66,14 +72,22 @@ fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph,
         "report",
         out.join("report.json").display().to_string(),
     )?;
-    let split = source
-        .and_then(|s| g.node(s)?.params.get("path")?.as_str().map(PathBuf::from))
-        .map(|p| g.dir().join(p));
+    let split = source.and_then(|s| {
+        let params = &g.node(s)?.params;
+        Some(Split {
+            dir: g.dir().join(params.get("path")?.as_str()?),
+            start: params
+                .get("start")
+                .and_then(|v| v.as_integer())
+                .map_or(0, |v| v as u64),
+        })
+    });
     Ok((g, split))
 }
 
-/// Point the graph at the split and the output files, run it with a progress bar.
-pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
+/// Point the graph at the split and the output files, run it with a progress bar; the
+/// split it replayed, if any.
+pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<Option<Split>> {
     let (graph, split) = eval_graph(args, out, frames_path)?;
     // Written next to the original so its relative paths (models, data) still resolve.
     let graph = graph.derive("eval").map_err(|e| anyhow!("{e}"))?;
@@ -83,8 +97,8 @@ pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Resu
     }
     let total = match (&split, args.frames) {
         (_, Some(n)) => n,
-        (Some(d), None) => {
-            let depth = d.join(gradeflow_dataset::format::Array::Depth.file());
+        (Some(s), None) => {
+            let depth = s.dir.join(gradeflow_dataset::format::Array::Depth.file());
             gradeflow_dataset::FrameArray::open(&depth)?.frames()
         }
         (None, None) => 0,
@@ -129,7 +143,7 @@ pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Resu
             out.display()
         );
     }
-    Ok(())
+    Ok(split)
 }
 
 fn count_lines(path: &Path) -> u64 {
