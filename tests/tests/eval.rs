@@ -75,7 +75,11 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
         .lines()
         .find(|l| l.starts_with("grade,grade_clear_rgb,all,12,"))
         .unwrap_or_else(|| panic!("no paired row over all 12 frames: {paired}"));
-    let mae_ratio: f64 = all.split(',').nth(5).unwrap().parse().unwrap();
+    // One building, and its 12 frames are one or more smoke episodes.
+    let cells: Vec<&str> = all.split(',').collect();
+    assert_eq!(cells[4], "1", "{all}");
+    assert!(cells[5].parse::<u64>().unwrap() >= 1, "{all}");
+    let mae_ratio: f64 = cells[7].parse().unwrap();
     assert!(mae_ratio > 0.5 && mae_ratio < 2.0, "{all}");
     let csv = std::fs::read_to_string(s.path("out/table.csv")).unwrap();
     let mut lines = csv.lines();
@@ -89,6 +93,11 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
         "diffusion",
         "grade",
         "grade_clear_rgb",
+        "decoded_radar",
+        "grade_blank_rgb",
+        "grade_overexposed_rgb",
+        "grade_noise_rgb",
+        "grade_haze_rgb",
         "rgb_depth",
     ] {
         let all = csv
@@ -115,13 +124,38 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
             "{plot}"
         );
     }
-    assert_eq!(
-        std::fs::read_to_string(s.path("out/frames.jsonl"))
-            .unwrap()
+    let frames = std::fs::read_to_string(s.path("out/frames.jsonl")).unwrap();
+    assert_eq!(frames.lines().count(), 12);
+    // Every record names its building and episode, from the split.
+    assert!(
+        frames
             .lines()
-            .count(),
-        12
+            .all(|l| l.contains(r#""building":1005,"#) && l.contains(r#""episode":"#)),
+        "{frames}"
     );
+    let md = std::fs::read_to_string(s.path("out/table.md")).unwrap();
+    assert!(md.contains("| all | 12 | 1 |"), "{md}");
+    // The committed file alone re-tabulates: the same tables without a run.
+    let again = gradeflow(
+        &s,
+        &[
+            "eval",
+            "--from-frames",
+            "out/frames.jsonl",
+            "--out",
+            "again",
+            "--paired",
+            "grade:grade_clear_rgb",
+        ],
+    );
+    assert!(again.status.success(), "{}", text(&again));
+    for file in ["table.csv", "table.md", "paired.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(s.path(&format!("again/{file}"))).unwrap(),
+            std::fs::read_to_string(s.path(&format!("out/{file}"))).unwrap(),
+            "{file}"
+        );
+    }
 
     // The default graph has no dataset node for --data to point at.
     let default = root.join("graph.toml");
