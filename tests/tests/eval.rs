@@ -135,6 +135,19 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
     );
     let md = std::fs::read_to_string(s.path("out/table.md")).unwrap();
     assert!(md.contains("| all | 12 | 1 |"), "{md}");
+    // The gallery: one PNG per condition present, listed in its index, the kept maps gone.
+    let index = std::fs::read_to_string(s.path("out/gallery/index.md")).unwrap();
+    let pngs: Vec<&str> = ["clear", "light", "medium", "heavy"]
+        .into_iter()
+        .filter(|c| index.contains(&format!("({c}.png)")))
+        .collect();
+    assert!(!pngs.is_empty(), "{index}");
+    for c in pngs {
+        let png = std::fs::metadata(s.path(&format!("out/gallery/{c}.png"))).unwrap();
+        assert!(png.len() > 10_000, "{c}.png");
+    }
+    assert!(index.contains("building 1005"), "{index}");
+    assert!(!s.path("out/gallery/arrays").exists());
     // The committed file alone re-tabulates: the same tables without a run.
     let again = gradeflow(
         &s,

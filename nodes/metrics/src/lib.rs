@@ -25,6 +25,7 @@
 #![warn(missing_docs)]
 
 pub mod cloud;
+mod keep;
 #[cfg(feature = "lpips")]
 pub mod lpips;
 mod lpips_param;

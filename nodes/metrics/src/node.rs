@@ -59,6 +59,13 @@ pub struct MetricsParams {
     /// write the final medians and IQRs per method and condition to this JSON file
     #[param(default)]
     pub report: String,
+    /// frame ids whose ground truth and predictions are kept as .npy in `keep_dir` (what
+    /// `gradeflow eval` draws its gallery from)
+    #[param(default)]
+    pub keep: Vec<u64>,
+    /// where the kept frames go: `<keep_dir>/<frame id>/<input>.npy`, f32 [H, W]
+    #[param(default)]
+    pub keep_dir: String,
 }
 
 /// What the node accepts and produces: any inputs (the ground truth and the predictions,
@@ -127,6 +134,13 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
     let score_every = p.score_every;
     let mut unscored = 0u64;
     let (report_path, frames_path) = (p.report, p.frames);
+    if !p.keep.is_empty() && p.keep_dir.is_empty() {
+        return Err(Error::Param {
+            name: "keep_dir".into(),
+            message: "`keep` names frames to keep: give the directory they go to".into(),
+        });
+    }
+    let (keep, keep_dir) = (p.keep, PathBuf::from(p.keep_dir));
     let mut frames_out = if frames_path.is_empty() {
         None
     } else {
@@ -174,6 +188,15 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         let (ir, beta) = (smoke.first().copied(), smoke.get(1).copied());
         let condition = ir.map_or(Condition::Clear, |ir| Condition::from_ir(ir, clear_below));
         let gt = gt.as_slice::<f32>()?;
+        if keep.contains(&set.frame_id()) {
+            let dir = keep_dir.join(set.frame_id().to_string());
+            crate::keep::save(&dir, "depth", gt, [h, w])?;
+            for method in &methods {
+                if let Some(pred) = set.try_get(method) {
+                    crate::keep::save(&dir, method, pred.as_slice::<f32>()?, [h, w])?;
+                }
+            }
+        }
         let truth = Truth::new(gt, [h, w], k, &config);
         let mut frame = BTreeMap::new();
         for method in &methods {

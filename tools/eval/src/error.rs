@@ -46,6 +46,14 @@ pub enum EvalError {
     /// The plots' font, compiled in, does not load.
     #[error("the embedded font does not load")]
     Font,
+    /// A gallery image could not be drawn or written.
+    #[error("gallery {}: {message}", path.display())]
+    Gallery {
+        /// The image.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// A plot that cannot be drawn or written.
     #[error("plotting {metric}: {message}")]
     Plot {

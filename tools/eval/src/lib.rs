@@ -10,6 +10,8 @@ pub mod bootstrap;
 pub mod condition;
 pub mod episode;
 pub mod error;
+#[cfg(feature = "plot")]
+pub mod gallery;
 pub mod metric;
 pub mod paired;
 #[cfg(feature = "plot")]

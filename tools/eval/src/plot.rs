@@ -10,12 +10,7 @@ use std::path::Path;
 /// `cdf_<metric>.{png,svg}` and `<metric>_vs_smoke.{png,svg}` in `out` for every plotted
 /// metric.
 pub fn plots(r: &Results, out: &Path) -> Result<(), EvalError> {
-    plotters::style::register_font(
-        "sans-serif",
-        FontStyle::Normal,
-        include_bytes!("../assets/DejaVuSans.ttf"),
-    )
-    .map_err(|_| EvalError::Font)?;
+    register_font()?;
     for k in Metric::ALL.into_iter().filter(|k| k.plotted()) {
         let (name, label) = (k.name(), k.label());
         for ext in ["png", "svg"] {
@@ -269,4 +264,14 @@ where
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+/// The embedded DejaVu Sans as plotters' "sans-serif", for the plots' and the gallery's text.
+pub(crate) fn register_font() -> Result<(), EvalError> {
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        include_bytes!("../assets/DejaVuSans.ttf"),
+    )
+    .map_err(|_| EvalError::Font)
 }

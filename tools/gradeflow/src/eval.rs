@@ -8,6 +8,7 @@
 //! runs the graph and writes the files.
 
 mod blocks;
+mod gallery;
 mod graph;
 
 use anyhow::{Context, Result, bail};
@@ -50,6 +51,7 @@ pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
             let path = out.join("frames.jsonl");
             if let Some(split) = graph::run_graph(&args, &out, &path)? {
                 blocks::annotate(&path, &split.dir, split.start)?;
+                gallery::draw(&split.gallery, &split.dir, &out)?;
             }
             path
         }

@@ -9,7 +9,10 @@ use gradeflow_eval::{FrameRecord, episode};
 use std::path::Path;
 
 /// Every value of a per-frame array of `split`, as `T` (its element type).
-fn read_all<T: bytemuck::Pod + Default + Clone>(split: &Path, array: Array) -> Result<Vec<T>> {
+pub(super) fn read_all<T: bytemuck::Pod + Default + Clone>(
+    split: &Path,
+    array: Array,
+) -> Result<Vec<T>> {
     let path = split.join(array.file());
     let a = FrameArray::open(&path).with_context(|| path.display().to_string())?;
     if a.descr() != array.descr() {

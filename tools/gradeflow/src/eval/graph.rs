@@ -3,6 +3,7 @@
 //! progress bar.
 
 use super::EvalArgs;
+use super::gallery::{self, Plan};
 use anyhow::{Context, Result, anyhow, bail};
 use gradeflow_core::graph::{Graph, check};
 use gradeflow_core::supervisor::{self, Outcome, RunOptions};
@@ -28,6 +29,8 @@ fn nodes_running(g: &Graph, exec: &str) -> Vec<String> {
 pub(super) struct Split {
     pub dir: PathBuf,
     pub start: u64,
+    /// The gallery's frames, whose maps the metrics node keeps.
+    pub gallery: Plan,
 }
 
 /// The evaluation graph to run, and the split it replays (if it has a dataset node).
@@ -72,17 +75,47 @@ fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph,
         "report",
         out.join("report.json").display().to_string(),
     )?;
-    let split = source.and_then(|s| {
+    let located = source.and_then(|s| {
         let params = &g.node(s)?.params;
-        Some(Split {
-            dir: g.dir().join(params.get("path")?.as_str()?),
-            start: params
-                .get("start")
-                .and_then(|v| v.as_integer())
-                .map_or(0, |v| v as u64),
-        })
+        let start = params
+            .get("start")
+            .and_then(|v| v.as_integer())
+            .map_or(0, |v| v as u64);
+        Some((g.dir().join(params.get("path")?.as_str()?), start))
     });
-    Ok((g, split))
+    let Some((dir, start)) = located else {
+        return Ok((g, None));
+    };
+    let depth = dir.join(gradeflow_dataset::format::Array::Depth.file());
+    let total = gradeflow_dataset::FrameArray::open(&depth)
+        .with_context(|| depth.display().to_string())?
+        .frames();
+    let count = args
+        .frames
+        .unwrap_or(u64::MAX)
+        .min(total.saturating_sub(start));
+    let params = &g.node(scorer).expect("found above").params;
+    // The metrics node's `clear_below_ir` default, where the graph leaves it out.
+    let clear_below = params
+        .get("clear_below_ir")
+        .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+        .map_or(500.0, |v| v as f32);
+    let plan = gallery::plan(&dir, start, count, clear_below)?;
+    let keep: Vec<toml::Value> = plan
+        .frames()
+        .into_iter()
+        .map(|f| toml::Value::Integer(f as i64))
+        .collect();
+    g.set_param(scorer, "keep", keep)?;
+    g.set_param(scorer, "keep_dir", Plan::arrays(out).display().to_string())?;
+    Ok((
+        g,
+        Some(Split {
+            dir,
+            start,
+            gallery: plan,
+        }),
+    ))
 }
 
 /// Point the graph at the split and the output files, run it with a progress bar; the
@@ -99,7 +132,9 @@ pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Resu
         (_, Some(n)) => n,
         (Some(s), None) => {
             let depth = s.dir.join(gradeflow_dataset::format::Array::Depth.file());
-            gradeflow_dataset::FrameArray::open(&depth)?.frames()
+            gradeflow_dataset::FrameArray::open(&depth)?
+                .frames()
+                .saturating_sub(s.start)
         }
         (None, None) => 0,
     };
