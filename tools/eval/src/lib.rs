@@ -8,7 +8,10 @@
 
 pub mod bootstrap;
 pub mod condition;
+pub mod episode;
 pub mod error;
+#[cfg(feature = "plot")]
+pub mod gallery;
 pub mod metric;
 pub mod paired;
 #[cfg(feature = "plot")]
@@ -19,6 +22,7 @@ pub mod results;
 pub mod table;
 
 pub use condition::{Condition, Group};
+pub use episode::Block;
 pub use error::EvalError;
 pub use metric::{Metric, MetricValues};
 pub use quartiles::Quartiles;

@@ -3,6 +3,7 @@
 //! progress bar.
 
 use super::EvalArgs;
+use super::gallery::{self, Plan};
 use anyhow::{Context, Result, anyhow, bail};
 use gradeflow_core::graph::{Graph, check};
 use gradeflow_core::supervisor::{self, Outcome, RunOptions};
@@ -24,8 +25,16 @@ fn nodes_running(g: &Graph, exec: &str) -> Vec<String> {
         .collect()
 }
 
+/// The split a dataset node replays: its directory and the index its frame 0 is.
+pub(super) struct Split {
+    pub dir: PathBuf,
+    pub start: u64,
+    /// The gallery's frames, whose maps the metrics node keeps.
+    pub gallery: Plan,
+}
+
 /// The evaluation graph to run, and the split it replays (if it has a dataset node).
-fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph, Option<PathBuf>)> {
+fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph, Option<Split>)> {
     let mut g = Graph::load(&args.graph).map_err(|e| anyhow!("{e}"))?;
     let scorers = nodes_running(&g, METRICS_EXEC);
     let sources = nodes_running(&g, DATASET_EXEC);
@@ -66,14 +75,52 @@ fn eval_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<(Graph,
         "report",
         out.join("report.json").display().to_string(),
     )?;
-    let split = source
-        .and_then(|s| g.node(s)?.params.get("path")?.as_str().map(PathBuf::from))
-        .map(|p| g.dir().join(p));
-    Ok((g, split))
+    let located = source.and_then(|s| {
+        let params = &g.node(s)?.params;
+        let start = params
+            .get("start")
+            .and_then(|v| v.as_integer())
+            .map_or(0, |v| v as u64);
+        Some((g.dir().join(params.get("path")?.as_str()?), start))
+    });
+    let Some((dir, start)) = located else {
+        return Ok((g, None));
+    };
+    let depth = dir.join(gradeflow_dataset::format::Array::Depth.file());
+    let total = gradeflow_dataset::FrameArray::open(&depth)
+        .with_context(|| depth.display().to_string())?
+        .frames();
+    let count = args
+        .frames
+        .unwrap_or(u64::MAX)
+        .min(total.saturating_sub(start));
+    let params = &g.node(scorer).expect("found above").params;
+    // The metrics node's `clear_below_ir` default, where the graph leaves it out.
+    let clear_below = params
+        .get("clear_below_ir")
+        .and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)))
+        .map_or(500.0, |v| v as f32);
+    let plan = gallery::plan(&dir, start, count, clear_below)?;
+    let keep: Vec<toml::Value> = plan
+        .frames()
+        .into_iter()
+        .map(|f| toml::Value::Integer(f as i64))
+        .collect();
+    g.set_param(scorer, "keep", keep)?;
+    g.set_param(scorer, "keep_dir", Plan::arrays(out).display().to_string())?;
+    Ok((
+        g,
+        Some(Split {
+            dir,
+            start,
+            gallery: plan,
+        }),
+    ))
 }
 
-/// Point the graph at the split and the output files, run it with a progress bar.
-pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<()> {
+/// Point the graph at the split and the output files, run it with a progress bar; the
+/// split it replayed, if any.
+pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Result<Option<Split>> {
     let (graph, split) = eval_graph(args, out, frames_path)?;
     // Written next to the original so its relative paths (models, data) still resolve.
     let graph = graph.derive("eval").map_err(|e| anyhow!("{e}"))?;
@@ -83,9 +130,11 @@ pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Resu
     }
     let total = match (&split, args.frames) {
         (_, Some(n)) => n,
-        (Some(d), None) => {
-            let depth = d.join(gradeflow_dataset::format::Array::Depth.file());
-            gradeflow_dataset::FrameArray::open(&depth)?.frames()
+        (Some(s), None) => {
+            let depth = s.dir.join(gradeflow_dataset::format::Array::Depth.file());
+            gradeflow_dataset::FrameArray::open(&depth)?
+                .frames()
+                .saturating_sub(s.start)
         }
         (None, None) => 0,
     };
@@ -129,7 +178,7 @@ pub(super) fn run_graph(args: &EvalArgs, out: &Path, frames_path: &Path) -> Resu
             out.display()
         );
     }
-    Ok(())
+    Ok(split)
 }
 
 fn count_lines(path: &Path) -> u64 {
