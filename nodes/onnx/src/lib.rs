@@ -12,10 +12,12 @@
 #![warn(missing_docs)]
 
 mod backend;
+mod dense_depth;
 pub mod onnxruntime;
 pub mod parity;
 
 pub use backend::{Backend, BackendParams, LIBRARY_ENV};
+pub use dense_depth::{DenseDepthOutput, depth_per_frame};
 
 use gradeflow_core::contract::{Part, Refusal};
 use std::fmt;

@@ -10,7 +10,7 @@
 #![warn(missing_docs)]
 
 use gradeflow_core::prelude::*;
-use gradeflow_onnx::{Backend, BackendParams, ModelFile};
+use gradeflow_onnx::{Backend, BackendParams, ModelFile, depth_per_frame};
 use std::path::PathBuf;
 
 /// The node's params.
@@ -74,29 +74,6 @@ pub fn validate(entry: &NodeEntry) -> Result<CheckedModel, Refusal> {
 /// Optimise the checked model, then turn every spectrum into depth until `spectrum` ends.
 /// A frame whose depth is not finite everywhere is published flagged `DEGRADED`.
 pub fn run(ctx: &mut NodeContext, model: CheckedModel) -> Result<()> {
-    let CheckedModel {
-        file,
-        shape,
-        backend,
-    } = model;
-    let mut model = file.into_model(&backend)?;
-    let out = ctx.output("depth")?;
-    let mut inputs = ctx.inputs()?;
-    let mut non_finite_frames = 0u64;
-    while let Some(set) = inputs.recv()? {
-        let spectrum = set.get("spectrum")?;
-        let depth = model.run(&[spectrum.as_slice::<f32>()?])?.swap_remove(0);
-        let mut meta = set.meta();
-        // The contract promises dense depth; a model that breaks it is flagged, not hidden.
-        if depth.iter().any(|d| !d.is_finite()) {
-            non_finite_frames += 1;
-            meta.flags |= flags::DEGRADED;
-            tracing::warn!(
-                "frame {}: the model returned non-finite depth ({non_finite_frames} frames so far)",
-                set.frame_id()
-            );
-        }
-        out.publish_slice(meta, &shape, &depth)?;
-    }
-    Ok(())
+    let engine = model.file.into_model(&model.backend)?;
+    depth_per_frame(ctx, engine, "spectrum", &model.shape)
 }
