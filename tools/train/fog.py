@@ -50,7 +50,7 @@ def occlusion(h, w, rng):
     return np.full((h, w, 3), rng.integers(200, 256) / 255.0, np.float32)
 
 
-CLEAR_IR = 500.0  # IR = 400 + 14000 beta; clear frames read 400
+CLEAR_IR = 500.0  # the simulator's clear air reads 400 (± its sensor noise, about 50)
 
 
 def sample_rgb(rgb_u8, clear_u8, depth_m, ir, rng):
