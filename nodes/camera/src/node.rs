@@ -123,11 +123,6 @@ fn run_sim(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
     let (w, h) = (p.width as usize, p.height as usize);
     let k = Intrinsics::with_hfov(w, h, p.hfov_deg);
     let camera = Camera::new(k, p.max_depth);
-    let camera = if ctx.spec().outputs.contains_key("clear") {
-        camera
-    } else {
-        camera.without_clear_view()
-    };
     let building = Building::generate(p.building);
     let (fps, max_beta) = (p.scene_fps, p.max_beta);
     let rgb = ctx.output("rgb")?;
@@ -142,6 +137,11 @@ fn run_sim(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
     let intrinsics = optional("intrinsics")?;
     let smoke_out = optional("smoke")?;
     let clear = optional("clear")?;
+    let camera = if clear.is_some() {
+        camera
+    } else {
+        camera.without_clear_view()
+    };
     let (hu, wu) = (h as u64, w as u64);
     let mut pacer = ctx.pacer(p.rate_hz);
     while let Some(mut meta) = ctx.next_frame(&mut pacer) {

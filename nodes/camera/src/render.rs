@@ -197,9 +197,17 @@ impl Camera {
         let expose = |radiance: &[f32]| {
             sensor::read_out(radiance, k.width, k.height, sensor::meter(radiance), seed)
         };
+        let rgb = expose(&smoky);
         Rendered {
-            rgb: expose(&smoky),
-            clear: self.clear_view.then(|| expose(&clear)),
+            clear: self.clear_view.then(|| {
+                // Without smoke both views are the same radiance through the same noise.
+                if smoke.beta > 0.0 {
+                    expose(&clear)
+                } else {
+                    rgb.clone()
+                }
+            }),
+            rgb,
             depth,
             ir: ir_reading(scene, history, seed),
             mean_transmission,

@@ -85,8 +85,8 @@ impl Volume {
         lighting: &Lighting,
         tile_far: &[f32],
     ) -> Volume {
-        let tiles_x = k.width.div_ceil(TILE);
-        let tiles_y = k.height.div_ceil(TILE);
+        let grid = Tiles::of(k);
+        let (tiles_x, tiles_y) = (grid.across, grid.down);
         let z_far = tile_far.iter().copied().fold(Z_NEAR * 2.0, f32::max);
         let log_range = (z_far / Z_NEAR).ln();
         let n = tiles_x * tiles_y * (SLICES + 1);
