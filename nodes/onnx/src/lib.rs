@@ -131,9 +131,17 @@ impl std::ops::Deref for Model {
 }
 
 impl ModelFile {
-    /// Parse and type an ONNX file. Every input and output must be float32 with a fully
-    /// known shape (the contract fixes batch 1). A truncated or non-ONNX file fails here.
+    /// Parse and type an ONNX file at batch 1. Every input and output must be float32 with a
+    /// known shape once the batch is set (see [`ModelFile::read_at_batch`]). A truncated or
+    /// non-ONNX file fails here.
     pub fn read(path: &Path) -> Result<ModelFile, OnnxError> {
+        Self::read_at_batch(path, 1)
+    }
+
+    /// Parse and type an ONNX file; a model exported with one symbolic axis (its batch, an
+    /// ONNX `dim_param`) is typed with it set to `batch`. A model with static shapes keeps
+    /// them whatever `batch` is: the caller's contract check sees which it got.
+    pub fn read_at_batch(path: &Path, batch: usize) -> Result<ModelFile, OnnxError> {
         let fail = |message: String| OnnxError {
             path: path.to_path_buf(),
             message,
@@ -142,6 +150,7 @@ impl ModelFile {
             .model_for_path(path)
             .and_then(|m| m.into_typed())
             .map_err(|e| fail(format!("cannot load the model: {e:#}")))?;
+        let typed = set_batch(typed, batch).map_err(fail)?;
         let spec = |outlet: OutletId, name: String| -> Result<TensorSpec, OnnxError> {
             let fact = typed
                 .outlet_fact(outlet)
@@ -154,7 +163,7 @@ impl ModelFile {
             }
             let shape = fact.shape.as_concrete().ok_or_else(|| {
                 fail(format!(
-                    "`{name}` has a symbolic shape {:?}; export it with static shapes (batch 1)",
+                    "`{name}` has a symbolic shape {:?} beyond the batch; export it with static shapes",
                     fact.shape
                 ))
             })?;
@@ -217,6 +226,29 @@ impl ModelFile {
             engine,
         })
     }
+}
+
+/// `typed` with the one symbol of its inputs' shapes (the batch) set to `batch`; unchanged
+/// if the inputs have none.
+fn set_batch(typed: TypedModel, batch: usize) -> Result<TypedModel, String> {
+    let mut symbols = std::collections::HashSet::new();
+    for &outlet in typed.input_outlets().map_err(|e| e.to_string())? {
+        let fact = typed.outlet_fact(outlet).map_err(|e| e.to_string())?;
+        symbols.extend(fact.shape.iter().flat_map(|d| d.symbols()));
+    }
+    let symbol = match Vec::from_iter(symbols).as_slice() {
+        [] => return Ok(typed),
+        [symbol] => symbol.clone(),
+        more => {
+            return Err(format!(
+                "its inputs have symbolic axes {more:?}; only one, the batch, may be symbolic"
+            ));
+        }
+    };
+    let batch_value = std::collections::HashMap::from([(symbol.clone(), TDim::Val(batch as i64))]);
+    typed
+        .set_symbols(&batch_value)
+        .map_err(|e| format!("cannot set the batch `{symbol}` to {batch}: {e:#}"))
 }
 
 impl Model {
