@@ -305,7 +305,8 @@ impl CfarDepth {
 }
 
 /// Project points into `grid` as z-depth (nearest per pixel), splat each over a square of
-/// `splat` pixels' radius, then optionally fill holes from the nearest valid pixel in the row.
+/// `splat` pixels' radius, then optionally fill holes from the nearest valid pixel in the row
+/// ([`fill_rows`]).
 pub fn depth_image(points: &[Point], grid: &Grid, splat: usize, fill: bool, out: &mut [f32]) {
     out.fill(f32::NAN);
     let (w, h) = (grid.width as isize, grid.height as isize);
@@ -323,21 +324,27 @@ pub fn depth_image(points: &[Point], grid: &Grid, splat: usize, fill: bool, out:
         }
     }
     if fill {
-        for row in out.chunks_mut(grid.width) {
-            let valid: Vec<usize> = (0..row.len()).filter(|&i| !row[i].is_nan()).collect();
-            if valid.is_empty() {
-                continue;
-            }
-            for i in 0..row.len() {
-                if row[i].is_nan() {
-                    let j = valid[valid.partition_point(|&j| j < i).min(valid.len() - 1)];
-                    let k = valid[valid.partition_point(|&j| j < i).saturating_sub(1)];
-                    row[i] = if j.abs_diff(i) < k.abs_diff(i) {
-                        row[j]
-                    } else {
-                        row[k]
-                    };
-                }
+        fill_rows(out, grid.width);
+    }
+}
+
+/// Fill every NaN pixel of a `width`-wide depth image from the nearest valid pixel in its
+/// row (rows without any stay NaN).
+pub fn fill_rows(out: &mut [f32], width: usize) {
+    for row in out.chunks_mut(width) {
+        let valid: Vec<usize> = (0..row.len()).filter(|&i| !row[i].is_nan()).collect();
+        if valid.is_empty() {
+            continue;
+        }
+        for i in 0..row.len() {
+            if row[i].is_nan() {
+                let j = valid[valid.partition_point(|&j| j < i).min(valid.len() - 1)];
+                let k = valid[valid.partition_point(|&j| j < i).saturating_sub(1)];
+                row[i] = if j.abs_diff(i) < k.abs_diff(i) {
+                    row[j]
+                } else {
+                    row[k]
+                };
             }
         }
     }

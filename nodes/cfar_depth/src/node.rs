@@ -1,8 +1,10 @@
 //! The `gradeflow-cfar-depth` node: its [`contract`] and its body [`run`]. Input `raw`
 //! (the radar node's frame), output `depth` f32 [H, W] metres (NaN = no return) in the
 //! camera's pinhole grid: the learned depth models' contract, so either can be wired in.
+//! The optional `detections` is the same image before its holes are filled: the pixels a
+//! detection covers, NaN elsewhere (what the diffusion node checks its depth against).
 
-use crate::{CfarDepth, CfarKind, CfarParams, Grid, depth_image};
+use crate::{CfarDepth, CfarKind, CfarParams, Grid, depth_image, fill_rows};
 use gradeflow_core::prelude::*;
 use gradeflow_radar::FmcwConfig;
 use num_complex::Complex32;
@@ -61,6 +63,12 @@ pub fn contract() -> Contract {
             .dtype(DType::F32)
             .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())]),
     )
+    .output(
+        PortContract::new("detections")
+            .dtype(DType::F32)
+            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())])
+            .optional(),
+    )
 }
 
 /// Turn every frame of `raw` into a depth image on `depth`, until `raw` ends.
@@ -99,13 +107,33 @@ pub fn run(ctx: &mut NodeContext) -> Result<()> {
     let mut cfar =
         CfarDepth::new(radar, params).context(ErrorKind::Configuration, "cannot set up CFAR")?;
     let out = ctx.output("depth")?;
+    let detections_out = ctx
+        .spec()
+        .outputs
+        .contains_key("detections")
+        .then(|| ctx.output("detections"))
+        .transpose()?;
+    let mut detections = vec![f32::NAN; h * w];
+    let shape = [h as u64, w as u64];
     let mut inputs = ctx.inputs()?;
     while let Some(set) = inputs.recv()? {
         let frame = set.get("raw")?.as_slice::<Complex32>()?;
         let points = cfar.detect(frame).map_err(|e| Error::Port(e.to_string()))?;
-        out.publish_typed::<f32>(set.meta(), &[h as u64, w as u64], |dst| {
-            depth_image(&points, &grid, splat, fill, dst)
-        })?;
+        match &detections_out {
+            None => out.publish_typed::<f32>(set.meta(), &shape, |dst| {
+                depth_image(&points, &grid, splat, fill, dst)
+            })?,
+            Some(d) => {
+                depth_image(&points, &grid, splat, false, &mut detections);
+                d.publish_slice(set.meta(), &shape, &detections)?;
+                out.publish_typed::<f32>(set.meta(), &shape, |dst| {
+                    dst.copy_from_slice(&detections);
+                    if fill {
+                        fill_rows(dst, w);
+                    }
+                })?;
+            }
+        }
     }
     Ok(())
 }

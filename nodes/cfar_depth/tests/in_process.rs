@@ -151,6 +151,35 @@ fn splat_and_fill_spread_a_point_over_its_square_and_its_row() -> Result<()> {
     Ok(())
 }
 
+/// `detections`, when declared, is the splatted image before hole filling, and `depth` is
+/// the same as without it.
+#[test]
+fn detections_are_the_depth_image_before_its_holes_are_filled() -> Result<()> {
+    let frame = target(4.0, 10.0, 0.0);
+    let one = |t: NodeTest, output: &str| -> Result<Vec<u32>> {
+        let ran = t
+            .feed_slice("raw", meta(0), &FRAME, &frame)
+            .end("raw")
+            .run(run)?;
+        // Bits, so that NaN (no return) compares equal to NaN.
+        Ok(ran.frames(output)?[0]
+            .as_slice::<f32>()?
+            .iter()
+            .map(|d| d.to_bits())
+            .collect())
+    };
+    let filled = || node().param("splat", 1).param("fill", true);
+    let unfilled = node().param("splat", 1).without_output("detections");
+    let detections = one(filled(), "detections")?;
+    assert_eq!(detections, one(unfilled, "depth")?);
+    assert!(detections.iter().any(|b| f32::from_bits(*b).is_finite()));
+    assert_eq!(
+        one(filled(), "depth")?,
+        one(filled().without_output("detections"), "depth")?
+    );
+    Ok(())
+}
+
 #[test]
 fn both_cfar_kinds_find_the_target_and_a_high_threshold_finds_nothing() -> Result<()> {
     let frame = target(5.0, 10.0, 0.0);
