@@ -1,7 +1,10 @@
 //! GRADE Stage 2 (§3.3 of the paper): the radar depth is encoded once into a conditioning
 //! latent z_c; from seeded Gaussian noise, a U-Net sees [z_t, z_c] (8 channels) and the
 //! timestep at every DDIM step, with the RGB guidance residuals added to its mid and
-//! decoder blocks; the final latent is decoded to metric depth.
+//! decoder blocks; the final latent is decoded to metric depth. K samples of a frame (each
+//! from its own noise) run through one U-Net call per step, batched, and their per-pixel
+//! spread is the node's uncertainty ([`spread`]); with Stage 1 and the CFAR detections it
+//! gives the pixels to trust ([`consistency`]).
 //!
 //! The models and their tensors are specified in `docs/models.md`. The node that runs them
 //! is the [`node`] module ([`contract`], [`validate`], [`run`]); `main` only hands those to
@@ -10,8 +13,10 @@
 
 #![warn(missing_docs)]
 
+pub mod consistency;
 pub mod node;
 pub mod scheduler;
+pub mod spread;
 
 pub use node::{contract, run, validate};
 
@@ -43,6 +48,9 @@ pub enum DiffusionError {
     /// The tensors given to a refinement do not have the models' sizes.
     #[error("{0}")]
     Input(String),
+    /// The samples per frame cannot be drawn with these models and steps.
+    #[error("{0}")]
+    Samples(String),
 }
 
 /// Metres ↔ the autoencoder's [-1, 1] range (`depth_normalization.json`).
@@ -112,6 +120,17 @@ impl ModelFiles {
             depth_normalization: dir.join("depth_normalization.json"),
         }
     }
+
+    /// The same files with the U-Net distilled for `steps` DDIM steps,
+    /// `unet_<steps>step.onnx`, where the directory has one (`tools/train/train_distill.py`);
+    /// the U-Net the scheduler was trained with, `unet.onnx`, otherwise.
+    pub fn for_steps(mut self, steps: usize) -> Self {
+        let student = self.unet.with_file_name(format!("unet_{steps}step.onnx"));
+        if student.is_file() {
+            self.unet = student;
+        }
+        self
+    }
 }
 
 /// Time spent per part of one refinement.
@@ -131,9 +150,12 @@ pub struct Timing {
 pub struct Diffusion<M> {
     encoder: M,
     decoder: M,
-    /// The U-Net and its sampler; `None` for 0 steps, which decodes z_c as it is
-    /// (D(E(radar_depth)), the `decoded_radar` control that isolates the autoencoder).
+    /// The U-Net (typed at batch `samples`) and its sampler; `None` for 0 steps, which
+    /// decodes z_c as it is (D(E(radar_depth)), the `decoded_radar` control that isolates the
+    /// autoencoder).
     denoiser: Option<(M, Ddim)>,
+    /// Samples drawn per frame, each from its own noise.
+    samples: usize,
     normalization: DepthNormalization,
     depth: [usize; 2],
     latent_len: usize,
@@ -153,8 +175,16 @@ pub type DepthDiffusion = Diffusion<Model>;
 impl CheckedModels {
     /// Read the files and check the models against each other and the contract, without
     /// optimising them. `steps = 0` reads only the autoencoder: the U-Net and the scheduler
-    /// are not needed to decode z_c.
-    pub fn read(files: &ModelFiles, steps: usize) -> Result<Self, DiffusionError> {
+    /// are not needed to decode z_c. `samples` > 1 needs a U-Net exported with a symbolic
+    /// batch on `sample`, `timestep` and `model_output` (guidance stays batch 1 and
+    /// broadcasts), so the K draws run in one call per step.
+    pub fn read(files: &ModelFiles, steps: usize, samples: usize) -> Result<Self, DiffusionError> {
+        if samples == 0 || (steps == 0 && samples > 1) {
+            return Err(DiffusionError::Samples(format!(
+                "{samples} samples with {steps} steps: draw at least 1, and 0 steps draw no \
+                 noise, so their samples would all be the same"
+            )));
+        }
         let normalization = DepthNormalization::from_file(&files.depth_normalization)?;
         let encoder = ModelFile::read(&files.vae_encoder)?;
         let decoder = ModelFile::read(&files.vae_decoder)?;
@@ -171,6 +201,7 @@ impl CheckedModels {
             encoder,
             decoder,
             denoiser: None,
+            samples,
             normalization,
             depth,
             latent_len: latent.len(),
@@ -183,17 +214,37 @@ impl CheckedModels {
             return Ok(models);
         }
         let ddim = Ddim::new(SchedulerConfig::from_file(&files.scheduler_config)?, steps)?;
-        let unet = ModelFile::read(&files.unet)?;
+        let unet = ModelFile::read_at_batch(&files.unet, samples)?;
         let (c, h, w) = (latent.shape[1], latent.shape[2], latent.shape[3]);
-        unet.expect_input("sample", &[Some(1), Some(2 * c), Some(h), Some(w)])?;
-        unet.expect_input("timestep", &[Some(1)])?;
-        unet.expect_output("model_output", &exact(&latent.shape))?;
+        let batch_hint = |e: OnnxError| match samples {
+            1 => e,
+            _ => unet.error(format!(
+                "{}; {samples} samples in one call need its batch axis symbolic \
+                 (tools/train/export.py BATCHED)",
+                e.message
+            )),
+        };
+        unet.expect_input("sample", &[Some(samples), Some(2 * c), Some(h), Some(w)])
+            .map_err(batch_hint)?;
+        unet.expect_input("timestep", &[Some(samples)])
+            .map_err(batch_hint)?;
+        unet.expect_output("model_output", &[Some(samples), Some(c), Some(h), Some(w)])
+            .map_err(batch_hint)?;
         let index = |name: &str| unet.inputs().iter().position(|s| s.name == name).unwrap();
         let mut guidance = Vec::new();
         for (i, spec) in unet.inputs().iter().enumerate() {
             match spec.name.as_str() {
                 "sample" | "timestep" => {}
-                n if n.starts_with("guidance_") => guidance.push((i, spec.clone())),
+                n if n.starts_with("guidance_") && spec.shape.first() == Some(&1) => {
+                    guidance.push((i, spec.clone()))
+                }
+                n if n.starts_with("guidance_") => {
+                    return Err(unet
+                        .error(format!(
+                            "input {spec} must have batch 1: one frame's guidance serves all its samples"
+                        ))
+                        .into());
+                }
                 n => {
                     return Err(unet
                         .error(format!(
@@ -220,6 +271,7 @@ impl CheckedModels {
                 Some((unet, ddim)) => Some((unet.into_model(backend)?, ddim)),
                 None => None,
             },
+            samples: self.samples,
             normalization: self.normalization,
             depth: self.depth,
             latent_len: self.latent_len,
@@ -235,6 +287,11 @@ impl<M> Diffusion<M> {
     /// `[H, W]` of the depth images in and out.
     pub fn depth_shape(&self) -> [usize; 2] {
         self.depth
+    }
+
+    /// Samples drawn per frame.
+    pub fn samples(&self) -> usize {
+        self.samples
     }
 
     /// The guidance tensors the U-Net takes, in the order they are packed.
@@ -262,15 +319,19 @@ impl DepthDiffusion {
     pub fn load(
         files: &ModelFiles,
         steps: usize,
+        samples: usize,
         backend: &Backend,
     ) -> Result<Self, DiffusionError> {
-        CheckedModels::read(files, steps)?.into_runnable(backend)
+        CheckedModels::read(files, steps, samples)?.into_runnable(backend)
     }
 
-    /// Refine `radar_depth` (metres, `[H, W]`) into `out` (metres). `guidance` is the packed
-    /// residuals of the RGB branch; `None` runs radar-only diffusion (zero residuals). The
-    /// result depends only on the inputs and `seed`. With 0 steps the conditioning latent
-    /// is decoded as it is, and guidance is refused: nothing would use it.
+    /// Refine `radar_depth` (metres, `[H, W]`) into `out`: the [`samples`](Self::samples)
+    /// draws one after another, each `[H, W]` metres. `guidance` is the packed residuals of
+    /// the RGB branch; `None` runs radar-only diffusion (zero residuals). Sample k starts
+    /// from the noise of [`sample_seed`]`(seed, k)`, so the result depends only on the
+    /// inputs and `seed`, and sample 0 is what a single-sample refinement gives. With 0
+    /// steps the conditioning latent is decoded as it is, and guidance is refused: nothing
+    /// would use it.
     pub fn refine(
         &mut self,
         radar_depth: &[f32],
@@ -279,9 +340,10 @@ impl DepthDiffusion {
         out: &mut [f32],
     ) -> Result<Timing, DiffusionError> {
         let pixels = self.depth[0] * self.depth[1];
-        if radar_depth.len() != pixels || out.len() != pixels {
+        let k = self.samples;
+        if radar_depth.len() != pixels || out.len() != k * pixels {
             return Err(DiffusionError::Input(format!(
-                "depth images must have {pixels} values ({:?}), got {} in and {} out",
+                "depth images must have {pixels} values ({:?}), got {} in and {} out for {k} samples",
                 self.depth,
                 radar_depth.len(),
                 out.len()
@@ -317,9 +379,12 @@ impl DepthDiffusion {
         };
 
         let start = Instant::now();
-        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
-        let mut latent: Vec<f32> = (0..self.latent_len)
-            .map(|_| StandardNormal.sample(&mut rng))
+        let l = self.latent_len;
+        let mut latents: Vec<f32> = (0..k)
+            .flat_map(|i| {
+                let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(sample_seed(seed, i));
+                (0..l).map(move |_| -> f32 { StandardNormal.sample(&mut rng) })
+            })
             .collect();
         let mut parts: Vec<&[f32]> = Vec::with_capacity(self.guidance.len());
         let mut offset = 0;
@@ -330,11 +395,16 @@ impl DepthDiffusion {
             });
             offset += spec.len();
         }
-        let mut sample = vec![0.0f32; 2 * self.latent_len];
-        sample[self.latent_len..].copy_from_slice(&cond);
+        // [K, 2C, h, w]: each sample's [z_t, z_c].
+        let mut sample = vec![0.0f32; 2 * l * k];
+        for pair in sample.chunks_exact_mut(2 * l) {
+            pair[l..].copy_from_slice(&cond);
+        }
         for &t in ddim.timesteps() {
-            sample[..self.latent_len].copy_from_slice(&latent);
-            let timestep = [t as f32];
+            for (pair, z_t) in sample.chunks_exact_mut(2 * l).zip(latents.chunks_exact(l)) {
+                pair[..l].copy_from_slice(z_t);
+            }
+            let timestep = vec![t as f32; k];
             let mut feed: Vec<&[f32]> = vec![&[]; unet.inputs().len()];
             feed[self.sample_index] = &sample;
             feed[self.timestep_index] = &timestep;
@@ -342,12 +412,19 @@ impl DepthDiffusion {
                 feed[*i] = part;
             }
             let model_output = unet.run(&feed)?.swap_remove(0);
-            ddim.step(&model_output, t, &mut latent);
+            for (v, z_t) in model_output
+                .chunks_exact(l)
+                .zip(latents.chunks_exact_mut(l))
+            {
+                ddim.step(v, t, z_t);
+            }
         }
         timing.denoise = start.elapsed();
 
         let start = Instant::now();
-        self.decode_into(&latent, out)?;
+        for (z_0, depth) in latents.chunks_exact(l).zip(out.chunks_exact_mut(pixels)) {
+            self.decode_into(z_0, depth)?;
+        }
         timing.decode = start.elapsed();
         Ok(timing)
     }
@@ -360,4 +437,10 @@ impl DepthDiffusion {
         }
         Ok(())
     }
+}
+
+/// The noise seed of sample `k` of a frame whose seed is `frame_seed`: sample 0 draws from the
+/// frame seed itself, so one sample per frame refines as it always has.
+pub fn sample_seed(frame_seed: u64, k: usize) -> u64 {
+    frame_seed ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
 }

@@ -1,9 +1,14 @@
 //! The `gradeflow-diffusion` node: its [`contract`], its validation hook [`validate`] (what
 //! `gradeflow check` asks and the start runs) and its body [`run`], which refines each
 //! radar depth frame with [`DepthDiffusion::refine`](crate::DepthDiffusion::refine),
-//! guided by the RGB branch's residuals when they arrived.
+//! guided by the RGB branch's residuals when they arrived. A graph that declares the
+//! `uncertainty`, `confidence`, `valid` or `masked_depth` outputs gets K samples per frame,
+//! their spread ([`spread`](crate::spread)) and the radar-consistency mask
+//! ([`consistency`](crate::consistency)).
 
+use crate::consistency::{VALID, ValidityRule};
 use crate::scheduler::SchedulerError;
+use crate::spread::{confidence, summarize};
 use crate::{CheckedModels, DiffusionError, ModelFiles};
 use gradeflow_core::prelude::*;
 use gradeflow_onnx::{Backend, BackendParams};
@@ -16,13 +21,31 @@ pub struct DiffusionParams {
     /// depth_normalization.json
     #[param(path, default = "models/grade-sim")]
     pub models: PathBuf,
-    /// DDIM steps; 0: no U-Net, the radar depth encoded and decoded only (D(E(radar_depth)),
-    /// the `decoded_radar` control), which takes no guidance
+    /// DDIM steps, run by the directory's `unet_<steps>step.onnx` (a distilled student)
+    /// where it has one, else by `unet.onnx`; 0: no U-Net, the radar depth encoded and decoded
+    /// only (D(E(radar_depth)), the `decoded_radar` control), which takes no guidance
     #[param(min = 0.0, default = 8)]
     pub steps: usize,
-    /// noise seed; each frame draws from (seed, frame id)
+    /// noise seed; each frame draws from (seed, frame id), each of its samples from (that, k)
     #[param(min = 0.0, default = 0)]
     pub seed: u64,
+    /// samples per frame, batched through one U-Net call per step; `depth` is their
+    /// per-pixel median. Unset: 4 when `uncertainty` or `confidence` is declared, else 1
+    #[param(min = 1.0)]
+    pub samples: Option<usize>,
+    /// the samples' standard deviation (metres) at which `confidence` = exp(−σ / scale) is 1/e
+    #[param(above = 0.0, default = 0.25)]
+    pub confidence_scale_m: f32,
+    /// `valid`: the largest standard deviation of the samples (metres)
+    #[param(above = 0.0, default = 0.5)]
+    pub max_uncertainty_m: f32,
+    /// `valid`: how far from Stage 1's depth (`radar_depth`) a pixel may move: [metres,
+    /// fraction of that depth], the larger applies
+    #[param(min = 0.0, default = [0.5, 0.15])]
+    pub stage1_tolerance: [f32; 2],
+    /// `valid`: how far beyond a CFAR detection covering it a pixel may lie (metres)
+    #[param(min = 0.0, default = 0.3)]
+    pub cfar_margin_m: f32,
     /// The runtime the models run on (`backend`, …).
     #[param(flatten)]
     pub runtime: BackendParams,
@@ -46,15 +69,48 @@ pub fn contract() -> Contract {
             .shape(vec![Dim::Symbol("K".into())])
             .optional(),
     )
+    .input(
+        PortContract::new("detections")
+            .same_as("radar_depth")
+            .optional(),
+    )
     .output(PortContract::new("depth").same_as("radar_depth"))
+    .output(
+        PortContract::new("uncertainty")
+            .same_as("radar_depth")
+            .optional(),
+    )
+    .output(
+        PortContract::new("confidence")
+            .same_as("radar_depth")
+            .optional(),
+    )
+    .output(
+        PortContract::new("valid")
+            .dtype(DType::U8)
+            .shape(vec![Dim::Symbol("H".into()), Dim::Symbol("W".into())])
+            .optional(),
+    )
+    .output(
+        PortContract::new("masked_depth")
+            .same_as("radar_depth")
+            .optional(),
+    )
 }
+
+/// The outputs that need the spread of several samples.
+const SPREAD_OUTPUTS: [&str; 4] = ["uncertainty", "confidence", "valid", "masked_depth"];
 
 /// The model directory read and checked, with the steps and seed it runs with and the
 /// backend it runs on.
 pub struct Validated {
     models: CheckedModels,
+    /// the U-Net file that serves `steps` (a distilled student's, where the directory has one)
+    unet: std::path::PathBuf,
     steps: usize,
     seed: u64,
+    confidence_scale_m: f32,
+    rule: ValidityRule,
     backend: Backend,
 }
 
@@ -66,12 +122,29 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
         models: dir,
         steps,
         seed,
+        samples,
+        confidence_scale_m,
+        max_uncertainty_m,
+        stage1_tolerance,
+        cfar_margin_m,
         runtime,
     } = entry.params()?;
-    let models = CheckedModels::read(&ModelFiles::in_dir(&dir), steps).map_err(|e| match e {
+    let spread = SPREAD_OUTPUTS
+        .iter()
+        .find(|o| entry.spec().outputs.contains_key(**o));
+    let samples = samples.unwrap_or(if spread.is_some() { 4 } else { 1 });
+    if let (Some(output), 1) = (spread, samples) {
+        return Err(Refusal::param(
+            "samples",
+            format!("`{output}` is the spread of several samples: give samples ≥ 2, or drop it"),
+        ));
+    }
+    let files = ModelFiles::in_dir(&dir).for_steps(steps);
+    let models = CheckedModels::read(&files, steps, samples).map_err(|e| match e {
         DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
             Refusal::param("steps", e.to_string())
         }
+        DiffusionError::Samples(_) => Refusal::param("samples", e.to_string()),
         e => Refusal::param("models", e.to_string()),
     })?;
     let [h, w] = models.depth_shape();
@@ -91,8 +164,15 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
     }
     Ok(Validated {
         models,
+        unet: files.unet,
         steps,
         seed,
+        confidence_scale_m,
+        rule: ValidityRule {
+            max_uncertainty_m,
+            stage1_tolerance,
+            cfar_margin_m,
+        },
         backend: runtime.resolve()?,
     })
 }
@@ -109,8 +189,11 @@ pub fn frame_seed(seed: u64, frame_id: u64) -> u64 {
 pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
     let Validated {
         models,
+        unet,
         steps,
         seed,
+        confidence_scale_m,
+        rule,
         backend,
     } = validated;
     let mut diffusion = models
@@ -118,15 +201,33 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         .context(ErrorKind::Model, "cannot optimise the diffusion models")?;
     let [h, w] = diffusion.depth_shape();
     let guided = ctx.upstream("guidance").is_some();
+    let k = diffusion.samples();
     tracing::info!(
-        "{} DDIM steps at timesteps {:?} (0: D(E(radar_depth)), no U-Net); {}",
+        "{} DDIM steps at timesteps {:?} (0: D(E(radar_depth)), no U-Net) by {}; {} sample(s) per frame; {}",
         steps,
         diffusion.timesteps(),
+        unet.display(),
+        k,
         if guided { "RGB-guided" } else { "radar only" }
     );
     let out = ctx.output("depth")?;
+    let optional = |name: &str| {
+        ctx.spec()
+            .outputs
+            .contains_key(name)
+            .then(|| ctx.output(name))
+            .transpose()
+    };
+    let uncertainty_out = optional("uncertainty")?;
+    let confidence_out = optional("confidence")?;
+    let valid_out = optional("valid")?;
+    let masked_out = optional("masked_depth")?;
+    let mut valid = vec![0u8; h * w];
+    let mut masked = vec![0.0f32; h * w];
     let mut inputs = ctx.inputs()?;
-    let mut refined = vec![0.0f32; h * w];
+    let mut samples = vec![0.0f32; k * h * w];
+    let (mut depth, mut std) = (vec![0.0f32; h * w], vec![0.0f32; h * w]);
+    let mut confident = vec![0.0f32; h * w];
     while let Some(set) = inputs.recv()? {
         let radar = set.get("radar_depth")?;
         // A camera frame that never arrived (align policy `partial`) means radar-only
@@ -140,14 +241,46 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
                 radar.as_slice::<f32>()?,
                 guidance,
                 frame_seed(seed, set.frame_id()),
-                &mut refined,
+                &mut samples,
             )
             .context(ErrorKind::Model, "refinement failed")?;
+        summarize(&samples, k, &mut depth, &mut std);
         let mut meta = set.meta();
         if guided && guidance.is_none() {
             meta.flags |= flags::DEGRADED;
         }
-        out.publish_slice(meta, radar.shape(), &refined)?;
+        out.publish_slice(meta, radar.shape(), &depth)?;
+        if let Some(o) = &uncertainty_out {
+            o.publish_slice(meta, radar.shape(), &std)?;
+        }
+        if let Some(o) = &confidence_out {
+            for (c, s) in confident.iter_mut().zip(&std) {
+                *c = confidence(*s, confidence_scale_m);
+            }
+            o.publish_slice(meta, radar.shape(), &confident)?;
+        }
+        if valid_out.is_some() || masked_out.is_some() {
+            let detections = match set.try_get("detections") {
+                Some(d) => Some(d.as_slice::<f32>()?),
+                None => None,
+            };
+            rule.mask(
+                &depth,
+                &std,
+                radar.as_slice::<f32>()?,
+                detections,
+                &mut valid,
+            );
+            if let Some(o) = &valid_out {
+                o.publish_slice(meta, radar.shape(), &valid)?;
+            }
+            if let Some(o) = &masked_out {
+                for ((m, d), v) in masked.iter_mut().zip(&depth).zip(&valid) {
+                    *m = if *v == VALID { *d } else { f32::NAN };
+                }
+                o.publish_slice(meta, radar.shape(), &masked)?;
+            }
+        }
     }
     Ok(())
 }

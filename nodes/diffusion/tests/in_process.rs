@@ -9,7 +9,7 @@ use gradeflow_core::prelude::*;
 use gradeflow_core::testing::{NodeTest, Run, fixed};
 use gradeflow_diffusion::node::frame_seed;
 use gradeflow_diffusion::{
-    DepthDiffusion, DepthNormalization, ModelFiles, contract, run, validate,
+    CheckedModels, DepthDiffusion, DepthNormalization, ModelFiles, contract, run, validate,
 };
 use gradeflow_onnx::Backend;
 use gradeflow_onnx::parity::read_npy;
@@ -18,8 +18,6 @@ use std::path::{Path, PathBuf};
 const H: usize = 128;
 const W: usize = 256;
 const DEPTH: [u64; 2] = [H as u64, W as u64];
-/// The packed guidance the shipped U-Net takes (what `rgb_guidance` publishes).
-const K: u64 = 17920;
 
 /// The repository root: the graph directory the default `models` path is relative to.
 fn root() -> PathBuf {
@@ -28,6 +26,13 @@ fn root() -> PathBuf {
 
 fn models() -> PathBuf {
     root().join("models/grade-sim")
+}
+
+/// The packed guidance the shipped U-Net takes (what `rgb_guidance` publishes).
+fn guidance_len() -> u64 {
+    CheckedModels::read(&ModelFiles::in_dir(&models()), 1, 1)
+        .unwrap()
+        .guidance_len() as u64
 }
 
 /// A wall receding from 1 m at the left to 9 m at the right.
@@ -44,7 +49,7 @@ fn guidance(d: &DepthDiffusion) -> Vec<f32> {
         .guidance_inputs()
         .flat_map(|s| read_npy(&dir.join(format!("in.{}.npy", s.name))).unwrap())
         .collect();
-    assert_eq!(packed.len() as u64, K);
+    assert_eq!(packed.len(), d.guidance_len());
     packed
 }
 
@@ -54,6 +59,14 @@ fn meta(frame_id: u64) -> FrameMeta {
         acq_time_ns: 7_000 + frame_id,
         flags: 0,
     }
+}
+
+/// A graph that declares only `depth`: one sample per frame.
+fn depth_only(test: NodeTest) -> NodeTest {
+    test.without_output("uncertainty")
+        .without_output("confidence")
+        .without_output("valid")
+        .without_output("masked_depth")
 }
 
 fn start(test: NodeTest) -> Result<Run> {
@@ -80,7 +93,7 @@ fn refined(
 #[test]
 fn radar_only_frames_are_refined_with_their_own_seed_inside_the_depth_range() -> Result<()> {
     let radar = radar_depth();
-    let ran = start(
+    let ran = start(depth_only(
         NodeTest::new(contract())
             .graph_dir(root())
             .param("seed", 11)
@@ -88,11 +101,12 @@ fn radar_only_frames_are_refined_with_their_own_seed_inside_the_depth_range() ->
             .feed_slice("radar_depth", meta(3), &DEPTH, &radar)
             .feed_slice("radar_depth", meta(4), &DEPTH, &radar)
             .end("radar_depth"),
-    )?;
+    ))?;
     let out = ran.frames("depth")?;
     assert_eq!(out.len(), 2);
     // The node's defaults: the shipped models, 8 steps.
-    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, &Backend::Tract).unwrap();
+    let mut d =
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, 1, &Backend::Tract).unwrap();
     let range = DepthNormalization::from_file(&models().join("depth_normalization.json")).unwrap();
     for (frame, id) in out.iter().zip([3, 4]) {
         // Not guided, so never degraded for want of guidance.
@@ -116,23 +130,25 @@ fn radar_only_frames_are_refined_with_their_own_seed_inside_the_depth_range() ->
 
 #[test]
 fn guidance_steers_a_frame_and_a_frame_without_it_is_radar_only_and_degraded() -> Result<()> {
-    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 2, &Backend::Tract).unwrap();
+    let mut d =
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 2, 1, &Backend::Tract).unwrap();
     let radar = radar_depth();
     let g = guidance(&d);
+    let k = g.len() as u64;
     // As in graph.toml: a camera frame that never comes leaves a partial set.
-    let ran = start(
+    let ran = start(depth_only(
         NodeTest::new(contract())
             .graph_dir(root())
             .param("steps", 2)
             .align(20, AlignPolicy::Partial)
             .input("radar_depth", DType::F32, fixed(&DEPTH))
-            .input("guidance", DType::F32, fixed(&[K]))
+            .input("guidance", DType::F32, fixed(&[k]))
             .feed_slice("radar_depth", meta(0), &DEPTH, &radar)
             .feed_slice("radar_depth", meta(1), &DEPTH, &radar)
             .end("radar_depth")
-            .feed_slice("guidance", meta(0), &[K], &g)
+            .feed_slice("guidance", meta(0), &[k], &g)
             .end("guidance"),
-    )?;
+    ))?;
     let out = ran.frames("depth")?;
     assert_eq!(out.len(), 2);
     assert_eq!(out[0].meta(), meta(0));
@@ -190,17 +206,17 @@ fn zero_steps_encode_and_decode_only() -> Result<()> {
         assert_eq!(frame.as_slice::<f32>()?, decoded);
     }
     let mut eight =
-        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, &Backend::Tract).unwrap();
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, 1, &Backend::Tract).unwrap();
     assert_ne!(
         decoded,
         refined(&mut eight, &radar, None, 5, 3),
         "the U-Net is skipped"
     );
     let mut zero =
-        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 0, &Backend::Tract).unwrap();
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 0, 1, &Backend::Tract).unwrap();
     assert!(zero.timesteps().is_empty());
     let mut sink = vec![0.0; H * W];
-    let g = vec![0.0; K as usize];
+    let g = vec![0.0; guidance_len() as usize];
     assert!(
         zero.refine(&radar, Some(&g), 0, &mut sink).is_err(),
         "guidance at 0 steps"
@@ -220,9 +236,11 @@ fn refused(test: NodeTest) -> String {
 }
 
 fn node(radar: &[u64]) -> NodeTest {
-    NodeTest::new(contract())
-        .graph_dir(root())
-        .input("radar_depth", DType::F32, fixed(radar))
+    depth_only(NodeTest::new(contract()).graph_dir(root()).input(
+        "radar_depth",
+        DType::F32,
+        fixed(radar),
+    ))
 }
 
 #[test]
@@ -233,11 +251,11 @@ fn params_and_ports_that_do_not_fit_the_models_are_refused_naming_the_key() {
         "{steps}"
     );
     // 0 steps decode without the U-Net: guidance would be ignored, so it is refused.
-    let zero = refused(
-        node(&DEPTH)
-            .param("steps", 0)
-            .input("guidance", DType::F32, fixed(&[K])),
-    );
+    let zero = refused(node(&DEPTH).param("steps", 0).input(
+        "guidance",
+        DType::F32,
+        fixed(&[guidance_len()]),
+    ));
     assert!(
         zero.contains("param \"steps\"") && zero.contains("disconnect"),
         "{zero}"
@@ -267,7 +285,7 @@ fn params_and_ports_that_do_not_fit_the_models_are_refused_naming_the_key() {
     );
     let guidance = refused(node(&DEPTH).input("guidance", DType::F32, fixed(&[100])));
     assert!(
-        guidance.contains("inputs.guidance") && guidance.contains(&K.to_string()),
+        guidance.contains("inputs.guidance") && guidance.contains(&guidance_len().to_string()),
         "{guidance}"
     );
 }

@@ -17,7 +17,8 @@ fn radar_depth(h: usize, w: usize) -> Vec<f32> {
 
 #[test]
 fn refinement_is_deterministic_per_seed_and_zero_guidance_is_radar_only() {
-    let mut d = DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, &Backend::Tract).unwrap();
+    let mut d =
+        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 8, 1, &Backend::Tract).unwrap();
     assert_eq!(d.timesteps().len(), 8);
     let [h, w] = d.depth_shape();
     let radar = radar_depth(h, w);
@@ -53,7 +54,7 @@ fn models_that_do_not_fit_together_are_refused_by_name() {
     }
     let mut files = ModelFiles::in_dir(dir.path());
     files.vae_encoder = dir.path().join("vae_decoder.onnx");
-    let err = DepthDiffusion::load(&files, 8, &Backend::Tract)
+    let err = DepthDiffusion::load(&files, 8, 1, &Backend::Tract)
         .err()
         .unwrap()
         .to_string();
@@ -64,7 +65,7 @@ fn models_that_do_not_fit_together_are_refused_by_name() {
 
     let files = ModelFiles::in_dir(dir.path());
     std::fs::write(&files.depth_normalization, r#"{"min_m": 5, "max_m": 1}"#).unwrap();
-    let err = DepthDiffusion::load(&files, 8, &Backend::Tract)
+    let err = DepthDiffusion::load(&files, 8, 1, &Backend::Tract)
         .err()
         .unwrap()
         .to_string();
