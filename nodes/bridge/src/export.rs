@@ -49,6 +49,11 @@ pub struct BridgeParams {
     /// far end of the depth preview colour map
     #[param(above = 0.0, default = 11.18)]
     pub max_depth_m: f32,
+    /// far end of the preview colour map per float image port in metres, e.g.
+    /// { "diffusion/uncertainty" = 0.5 } (small values red; 0 and NaN black, as no depth is);
+    /// others use `max_depth_m`
+    #[param(default)]
+    pub preview_range_m: BTreeMap<String, f32>,
     /// sending end of a multi-host link: raw only, lossless, waits for importers (set by the
     /// supervisor)
     #[param(default = false)]
@@ -88,6 +93,8 @@ struct Channel {
     matching: Arc<AtomicBool>,
     min_interval: Duration,
     last_put: Option<Instant>,
+    /// The far end of the port's preview colour map (metres).
+    preview_range_m: f32,
 }
 
 /// The latest frame of each port, for `…/latest` queries.
@@ -106,7 +113,6 @@ pub struct Bridge {
     graph: String,
     link: bool,
     importers: BTreeMap<String, Vec<String>>,
-    max_depth: f32,
     /// Input name → the port (`node/output`) it reads.
     inputs: BTreeMap<String, String>,
     /// Each port's declared spec.
@@ -129,7 +135,8 @@ impl Bridge {
             zenoh_config,
             formats: formats_param,
             max_hz,
-            max_depth_m: max_depth,
+            max_depth_m,
+            preview_range_m,
             link,
             importers,
         } = ctx.params()?;
@@ -160,6 +167,24 @@ impl Bridge {
                         "{p:?} is not one of the bridge's inputs ({})",
                         ports.keys().cloned().collect::<Vec<_>>().join(", ")
                     ),
+                ));
+            }
+        }
+
+        for (p, range) in &preview_range_m {
+            if !ports.contains_key(p) {
+                return Err(param_error(
+                    "preview_range_m",
+                    format!(
+                        "{p:?} is not one of the bridge's inputs ({})",
+                        ports.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                ));
+            }
+            if !(range.is_finite() && *range > 0.0) {
+                return Err(param_error(
+                    "preview_range_m",
+                    format!("{p}: {range} is not a positive range"),
                 ));
             }
         }
@@ -265,6 +290,7 @@ impl Bridge {
                     matching,
                     min_interval,
                     last_put: None,
+                    preview_range_m: preview_range_m.get(port).copied().unwrap_or(max_depth_m),
                 });
             }
         }
@@ -274,6 +300,7 @@ impl Bridge {
         for ch in &channels {
             let latest = latest.clone();
             let (port, format, frame) = (ch.port.clone(), ch.format, node_of(&ch.port));
+            let range = ch.preview_range_m;
             let q = session
                 .declare_queryable(keys::latest_key(&ch.key))
                 .callback(move |query| {
@@ -282,7 +309,7 @@ impl Bridge {
                     else {
                         return;
                     };
-                    match render(format, &h, &payload, &frame, max_depth) {
+                    match render(format, &h, &payload, &frame, range) {
                         Ok(bytes) => {
                             let _ = query
                                 .reply(query.key_expr().clone(), bytes)
@@ -309,7 +336,6 @@ impl Bridge {
             graph,
             link,
             importers,
-            max_depth,
             inputs,
             ports,
             channels,
@@ -333,7 +359,7 @@ impl Bridge {
     /// the moment it is reached; until every input has ended. A link first waits for each
     /// importing host to subscribe, and counts the frames no importer took as dropped.
     pub fn serve(&mut self, ctx: &NodeContext) -> Result<()> {
-        let (link, max_depth) = (self.link, self.max_depth);
+        let link = self.link;
         // A monitoring bridge looks for frames every few milliseconds instead of waking with
         // the graph's consumers; a link forwards each frame at once.
         let mut rx = if link {
@@ -388,7 +414,8 @@ impl Bridge {
                     if ch.last_put.is_some_and(|t| t.elapsed() < ch.min_interval) {
                         continue;
                     }
-                    match render(ch.format, x.header(), x.bytes(), &node_of(port), max_depth) {
+                    let range = ch.preview_range_m;
+                    match render(ch.format, x.header(), x.bytes(), &node_of(port), range) {
                         Ok(bytes) => {
                             ch.last_put = Some(Instant::now());
                             if let Err(e) = ch.publisher.put(bytes).wait() {
@@ -450,7 +477,7 @@ fn render(
     h: &TensorHeader,
     payload: &[u8],
     frame: &str,
-    max_depth: f32,
+    preview_range_m: f32,
 ) -> std::result::Result<Vec<u8>, String> {
     match format {
         Format::Raw => {
@@ -459,7 +486,7 @@ fn render(
             Ok(out)
         }
         Format::RosImage => encode::ros_image(h, payload, frame),
-        Format::Preview => encode::png_preview(h, payload, max_depth),
+        Format::Preview => encode::png_preview(h, payload, preview_range_m),
         Format::Json => encode::json(h, payload),
     }
 }

@@ -5,7 +5,7 @@
 
 use gradeflow_bridge::export::{self, Bridge};
 use gradeflow_bridge::session::ZenohOptions;
-use gradeflow_bridge::{import, keys};
+use gradeflow_bridge::{encode, import, keys};
 use gradeflow_core::error::ExitClass;
 use gradeflow_core::graph::OutputSpec;
 use gradeflow_core::prelude::*;
@@ -123,9 +123,12 @@ fn a_monitor_gets_each_format_it_subscribes_to_within_its_rate_and_the_latest_on
         shape: vec![Dim::Symbol("N".into())],
         max_bytes: Some(256),
     };
+    // The depth's preview coloured over 0–4 m, not the default 11.18 m.
+    let range = std::collections::BTreeMap::from([("monitor_producer/depth", 4.0)]);
     let mut test = NodeTest::new(export::contract())
         .id("monitor")
         .param("listen", vec![endpoint.clone()])
+        .param("preview_range_m", range)
         .input("depth", DType::F32, fixed(&DEPTH))
         .input_with("doc", document, Delivery::default());
     let docs: Vec<String> = (0..3)
@@ -171,8 +174,8 @@ fn a_monitor_gets_each_format_it_subscribes_to_within_its_rate_and_the_latest_on
         let images = take(&subs[1], 3);
         let jsons = take(&subs[3], 3);
         // The first preview, and any more that came with the rest.
-        let previews =
-            take(&subs[2], 1).len() + std::iter::from_fn(|| subs[2].try_recv().unwrap()).count();
+        let first_preview = take(&subs[2], 1).swap_remove(0);
+        let previews = 1 + std::iter::from_fn(|| subs[2].try_recv().unwrap()).count();
         let latest: Vec<_> = monitor
             .get(keys::latest_key(&raw))
             .wait()
@@ -193,14 +196,21 @@ fn a_monitor_gets_each_format_it_subscribes_to_within_its_rate_and_the_latest_on
             .iter()
             .map(|r| serde_json::from_slice(&r.result().unwrap().payload().to_bytes()).unwrap())
             .collect();
-        seen = Some((raw_frames, images, jsons, previews, latest, status));
+        seen = Some((
+            raw_frames,
+            images,
+            jsons,
+            (previews, first_preview),
+            latest,
+            status,
+        ));
         drop(subs);
         let _ = monitor.close().wait();
         bridge.close();
         Ok(())
     })?;
     assert_eq!(ran.stats().frames_in, 6);
-    let (raw_frames, images, jsons, previews, latest, status) = seen.unwrap();
+    let (raw_frames, images, jsons, (previews, first_preview), latest, status) = seen.unwrap();
 
     // Raw: every frame, its header as the producer stamped it, its payload as sent.
     assert_eq!(raw_frames.len(), 3);
@@ -229,8 +239,18 @@ fn a_monitor_gets_each_format_it_subscribes_to_within_its_rate_and_the_latest_on
     for (msg, doc) in jsons.iter().zip(&docs) {
         assert_eq!(msg.as_slice(), doc.as_bytes());
     }
-    // Previews are limited to 2 Hz by default: of three frames at once, the first.
+    // Previews are limited to 2 Hz by default: of three frames at once, the first, coloured
+    // over the port's own range.
     assert_eq!(previews, 1);
+    let (h0, payload0) = &raw_frames[0];
+    assert_eq!(
+        first_preview,
+        encode::png_preview(h0, payload0, 4.0).unwrap()
+    );
+    assert_ne!(
+        first_preview,
+        encode::png_preview(h0, payload0, 11.18).unwrap()
+    );
     // `…/latest` answers the last frame.
     assert_eq!(latest.len(), 1);
     let (h, payload) = wire::decode(&latest[0]).unwrap();
@@ -372,6 +392,16 @@ fn params_that_name_no_input_format_or_rate_are_refused_as_the_param() {
             "max_hz",
             r#"{ json = 0.0 }"#,
             "json: 0 is not a positive rate",
+        ),
+        (
+            "preview_range_m",
+            r#"{ "cam/sigma" = 0.5 }"#,
+            "is not one of the bridge's inputs",
+        ),
+        (
+            "preview_range_m",
+            r#"{ "node_producer/x" = -1.0 }"#,
+            "is not a positive range",
         ),
     ] {
         let e = failed(bridge(key, value));
