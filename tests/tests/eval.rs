@@ -99,6 +99,8 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
         "grade_noise_rgb",
         "grade_haze_rgb",
         "rgb_depth",
+        "refiner",
+        "grade_k4",
     ] {
         let all = csv
             .lines()
@@ -124,6 +126,27 @@ fn eval_scores_every_method_on_every_frame_and_writes_tables_and_plots() {
             "{plot}"
         );
     }
+    // Means with intervals, one row per method and condition.
+    let means = std::fs::read_to_string(s.path("out/means.csv")).unwrap();
+    assert!(
+        means.lines().any(|l| l.starts_with("grade,all,12,")),
+        "{means}"
+    );
+    // grade_k4's uncertainty, scored; its σ input is not a method.
+    let uncertainty = std::fs::read_to_string(s.path("out/uncertainty.csv")).unwrap();
+    let k4 = uncertainty
+        .lines()
+        .find(|l| l.starts_with("grade_k4,all,12,"))
+        .unwrap_or_else(|| panic!("no uncertainty row over all 12 frames: {uncertainty}"));
+    let spearman: f64 = k4.split(',').nth(3).unwrap().parse().unwrap();
+    assert!((-1.0..=1.0).contains(&spearman), "{k4}");
+    assert!(!csv.contains("grade_k4_sigma"), "{csv}");
+    assert!(
+        std::fs::metadata(s.path("out/sparsification_all.png"))
+            .unwrap()
+            .len()
+            > 1000
+    );
     let frames = std::fs::read_to_string(s.path("out/frames.jsonl")).unwrap();
     assert_eq!(frames.lines().count(), 12);
     // Every record names its building and episode, from the split.

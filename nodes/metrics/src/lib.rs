@@ -11,6 +11,9 @@
 //!   trees.
 //! - LPIPS through an ONNX network when one is configured (the `lpips` module, behind the
 //!   feature of that name); otherwise absent.
+//! - For a method that publishes a per-pixel uncertainty (the `uncertainty` param names its
+//!   input): how well it ranks the method's errors ([`uncertainty_against`]: sparsification
+//!   curves, AUSE, Spearman).
 //!
 //! The record these fill and the list of metrics are `gradeflow-eval`'s, shared with
 //! `gradeflow eval`, which reads them back.
@@ -36,7 +39,7 @@ mod truth;
 
 pub use truth::Truth;
 
-use gradeflow_eval::{Flag, FrameMetrics, Metric};
+use gradeflow_eval::{Flag, FrameMetrics, Metric, Sparsification};
 
 /// `[fx, fy, cx, cy]` in pixels, the camera's `intrinsics` tensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,6 +97,27 @@ pub fn evaluate(
     config: &MetricsConfig,
 ) -> FrameMetrics {
     evaluate_against(pred, &Truth::new(gt, shape, k, config), config)
+}
+
+/// How well `sigma`, a method's per-pixel uncertainty, ranks the errors of its prediction
+/// `pred` on the pixels with ground truth (a missing prediction pixel counts as the far limit,
+/// as in MAE). `None` where the frame has too few such pixels.
+pub fn uncertainty_against(
+    pred: &[f32],
+    sigma: &[f32],
+    truth: &Truth,
+    config: &MetricsConfig,
+) -> Option<Sparsification> {
+    assert_eq!(pred.len(), sigma.len(), "one σ per prediction pixel");
+    let (mut s, mut e) = (Vec::new(), Vec::new());
+    for (((&p, &sd), &g), &v) in pred.iter().zip(sigma).zip(truth.depth).zip(&truth.valid) {
+        if v {
+            let p = if p.is_finite() { p } else { config.max_depth_m };
+            s.push(sd);
+            e.push((p - g).abs());
+        }
+    }
+    Sparsification::of(&s, &e)
 }
 
 /// [`evaluate`] against a frame's ground truth prepared once for all its methods.

@@ -3,7 +3,9 @@
 //! smoke condition.
 //!
 //! Inputs: `depth` (ground truth), `intrinsics`, optional `smoke` (the IR reading sets the
-//! condition), and any number of predictions — every other input, named after the method.
+//! condition), and any number of predictions — every other input, named after the method —
+//! with, for a method that gives one, its per-pixel uncertainty (σ in metres, an input the
+//! `uncertainty` param names).
 //! With `score_every = n` only frames whose id is a multiple of n are scored and published.
 //! Output `metrics`: one JSON document per scored frame (UTF-8 bytes): the frame's metrics per
 //! method, its condition, and the running medians of its condition.
@@ -13,7 +15,7 @@
 
 use crate::lpips_param;
 use crate::summary::{GroupSummary, Summary};
-use crate::{Intrinsics, MetricsConfig, Truth, evaluate_against};
+use crate::{Intrinsics, MetricsConfig, Truth, evaluate_against, uncertainty_against};
 use gradeflow_core::graph::NodeSpec;
 use gradeflow_core::prelude::*;
 use gradeflow_eval::{Condition, FrameRecord, Group, Metric};
@@ -66,6 +68,10 @@ pub struct MetricsParams {
     /// where the kept frames go: `<keep_dir>/<frame id>/<input>.npy`, f32 [H, W]
     #[param(default)]
     pub keep_dir: String,
+    /// method → the input holding its per-pixel uncertainty (σ, metres, [H, W]), scored by
+    /// how well it ranks the method's errors; such inputs are not methods
+    #[param(default)]
+    pub uncertainty: BTreeMap<String, String>,
 }
 
 /// What the node accepts and produces: any inputs (the ground truth and the predictions,
@@ -98,7 +104,26 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
             return Err(Refusal::input(name, "the ground truth must be connected"));
         }
     }
-    if methods(entry.spec()).is_empty() {
+    let p = entry.params::<MetricsParams>()?;
+    let methods = methods(entry.spec(), &p.uncertainty);
+    for (method, sigma) in &p.uncertainty {
+        if !methods.contains(method) {
+            return Err(Refusal::param(
+                "uncertainty",
+                format!(
+                    "`{method}` is not a method input (methods: {})",
+                    methods.join(", ")
+                ),
+            ));
+        }
+        if entry.upstream(sigma).is_none() {
+            return Err(Refusal::param(
+                "uncertainty",
+                format!("`{method}`'s uncertainty input `{sigma}` is not connected"),
+            ));
+        }
+    }
+    if methods.is_empty() {
         return Err(Refusal {
             key: Some("inputs".into()),
             message:
@@ -106,18 +131,20 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
                     .into(),
         });
     }
-    let lpips = match entry.params::<MetricsParams>()?.lpips {
+    let lpips = match p.lpips {
         Some(path) => Some(lpips_param::Checked::read(&path)?),
         None => None,
     };
     Ok(Validated { lpips })
 }
 
-/// The inputs that are predictions to score, named after their method.
-fn methods(spec: &NodeSpec) -> Vec<String> {
+/// The inputs that are predictions to score, named after their method: all but the ground
+/// truth and the methods' uncertainties.
+fn methods(spec: &NodeSpec, uncertainty: &BTreeMap<String, String>) -> Vec<String> {
     spec.inputs
         .keys()
         .filter(|k| !gradeflow_eval::NOT_METHODS.contains(&k.as_str()))
+        .filter(|k| !uncertainty.values().any(|sigma| sigma == *k))
         .cloned()
         .collect()
 }
@@ -157,7 +184,8 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
             None
         }
     };
-    let methods = methods(ctx.spec());
+    let uncertainty = p.uncertainty;
+    let methods = methods(ctx.spec(), &uncertainty);
     let out = ctx.output("metrics")?;
     let capacity = out.spec().max_bytes;
     let mut summaries: BTreeMap<String, Summary> = BTreeMap::new();
@@ -211,6 +239,17 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
             }
             let pred = pred.as_slice::<f32>()?;
             let mut m = evaluate_against(pred, &truth, &config);
+            if let Some(sigma) = uncertainty.get(method) {
+                let sigma = set.get(sigma)?;
+                if sigma.shape() != [h as u64, w as u64] {
+                    return Err(Error::Port(format!(
+                        "uncertainty of `{method}` is {:?}, the ground truth [{h}, {w}]",
+                        sigma.shape()
+                    )));
+                }
+                m.uncertainty =
+                    uncertainty_against(pred, sigma.as_slice::<f32>()?, &truth, &config);
+            }
             if let Some(lp) = lpips.as_mut() {
                 m.values
                     .set(Metric::Lpips, lp.score(pred, gt, [h, w], &config)?);

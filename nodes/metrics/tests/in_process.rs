@@ -261,6 +261,81 @@ fn without_smoke_frames_are_clear_and_a_missing_prediction_is_left_out() -> Resu
 }
 
 /// The error of a node that stops, and whether it is a configuration error.
+/// Two methods with the same prediction, whose error grows along each row: `a`'s σ ranks
+/// the errors exactly, `b`'s backwards. Each σ input is scored for its method and is no
+/// method itself.
+#[test]
+fn an_uncertainty_is_scored_by_how_it_ranks_its_methods_errors() -> Result<()> {
+    let gt = wall();
+    let column = |i: usize| (i % W) as f32;
+    let pred: Vec<f32> = gt
+        .iter()
+        .enumerate()
+        .map(|(i, g)| {
+            if g.is_nan() {
+                2.0
+            } else {
+                g + column(i) / W as f32
+            }
+        })
+        .collect();
+    let exact: Vec<f32> = (0..H * W).map(column).collect();
+    let backwards: Vec<f32> = (0..H * W).map(|i| W as f32 - column(i)).collect();
+    let sigmas = std::collections::BTreeMap::from([("a", "a_sigma"), ("b", "b_sigma")]);
+    let inputs = ["depth", "intrinsics", "a", "b", "a_sigma", "b_sigma"];
+    let test = frame(
+        node(&["a", "b", "a_sigma", "b_sigma"], false).param("uncertainty", sigmas),
+        0,
+        &gt,
+        None,
+        &[
+            ("a", &pred),
+            ("b", &pred),
+            ("a_sigma", &exact),
+            ("b_sigma", &backwards),
+        ],
+    );
+    let ran = start(end(test, &inputs))?;
+    let doc = &documents(&ran)[0];
+    let methods = doc["methods"].as_object().unwrap();
+    assert_eq!(
+        methods.keys().collect::<Vec<_>>(),
+        ["a", "b"],
+        "σ inputs are not methods"
+    );
+    let record: FrameRecord = serde_json::from_value(doc.clone()).unwrap();
+    let [a, b] = ["a", "b"].map(|m| record.methods[m].uncertainty.clone().unwrap());
+    assert!((a.spearman - 1.0).abs() < 1e-9 && (b.spearman + 1.0).abs() < 1e-9);
+    assert!(
+        a.ause() < 1e-9,
+        "an exact ranking is the oracle: {}",
+        a.ause()
+    );
+    assert!(b.ause() > b.ause_random());
+    // Errors c/W for c = 0..W on every valid row: the full MAE is (W − 1) / 2W.
+    let full = (W - 1) as f64 / (2 * W) as f64;
+    assert!((a.mae_at_coverage(1.0) - full).abs() < 1e-6);
+    assert!(a.mae_at_coverage(0.5) < 0.55 * full && b.mae_at_coverage(0.5) > 1.45 * full);
+    Ok(())
+}
+
+#[test]
+fn an_uncertainty_of_no_method_or_of_no_input_is_refused_naming_the_param() {
+    for (sigmas, says) in [
+        (("c", "a_sigma"), "`c` is not a method input"),
+        (("a", "nowhere"), "`nowhere` is not connected"),
+    ] {
+        let test = node(&["a", "a_sigma"], false)
+            .param("uncertainty", std::collections::BTreeMap::from([sigmas]));
+        let (message, configuration) =
+            failed(start(end(test, &["depth", "intrinsics", "a", "a_sigma"])));
+        assert!(
+            configuration && message.contains("param \"uncertainty\"") && message.contains(says),
+            "{message}"
+        );
+    }
+}
+
 fn failed(ran: Result<Run>) -> (String, bool) {
     match ran {
         Ok(_) => panic!("the node ran"),

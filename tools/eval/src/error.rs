@@ -1,6 +1,5 @@
 //! What can go wrong between a `frames.jsonl` and the tables and plots.
 
-use crate::Metric;
 use std::path::PathBuf;
 
 /// An error of reading records, comparing methods or plotting, naming the file, line,
@@ -55,10 +54,10 @@ pub enum EvalError {
         message: String,
     },
     /// A plot that cannot be drawn or written.
-    #[error("plotting {metric}: {message}")]
+    #[error("plotting {what}: {message}")]
     Plot {
-        /// The metric plotted.
-        metric: Metric,
+        /// What was plotted: a metric, or `sparsification`.
+        what: String,
         /// The drawing backend's error.
         message: String,
     },

@@ -144,6 +144,7 @@ mod tests {
                     beta: 0.1,
                     block: None,
                     values: mae(if m == 0 { factor * b } else { b }),
+                    uncertainty: None,
                 });
             }
         }

@@ -1,7 +1,9 @@
 //! The plots of `gradeflow eval`, PNG and SVG from one drawing code: the CDF of each metric
-//! per method, and each metric's median and IQR per smoke-density bin.
+//! per method, each metric's median and IQR per smoke-density bin, and, for methods that
+//! give an uncertainty, the sparsification curves per smoke condition.
 
-use crate::{EvalError, Metric, Quartiles, Results};
+use crate::uncertainty::FRACTIONS;
+use crate::{EvalError, Group, Metric, Quartiles, Results, Sparsification};
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
@@ -35,7 +37,7 @@ pub fn plots(r: &Results, out: &Path) -> Result<(), EvalError> {
                 )
             };
             drawn.map_err(|e| EvalError::Plot {
-                metric: k,
+                what: k.to_string(),
                 message: e.to_string(),
             })?;
         }
@@ -170,8 +172,9 @@ where
     Ok(())
 }
 
-/// β bins: clear air, then four equal bins up to the simulator's peak extinction.
-const BETA_EDGES: [f64; 5] = [0.0, 0.08, 0.16, 0.24, 0.32];
+/// β bins: clear air, then four equal bins up to the simulator's peak extinction (v4: 3 m⁻¹,
+/// `gradeflow_camera::MAX_BETA`).
+const BETA_EDGES: [f64; 5] = [0.0, 0.75, 1.5, 2.25, 3.0];
 
 fn draw_vs_smoke<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
@@ -210,7 +213,9 @@ where
         (lo, hi) = (0.0, 1.0);
     }
     let pad = 0.05 * (hi - lo);
-    let labels = ["clear", "≤0.08", "0.08–0.16", "0.16–0.24", "0.24–0.32"];
+    let labels: Vec<String> = std::iter::once("clear".to_string())
+        .chain(BETA_EDGES.windows(2).map(|e| format!("{}–{}", e[0], e[1])))
+        .collect();
     let mut chart = ChartBuilder::on(&root)
         .caption(
             format!("{label} against smoke density (median, IQR)"),
@@ -259,6 +264,131 @@ where
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// `sparsification_<group>.{png,svg}` in `out` for every group of frames in which some method
+/// gives an uncertainty: per such method, the mean over frames of its sparsification curve,
+/// of the oracle's and of a random ordering's (flat at the full MAE).
+pub fn sparsification(r: &Results, out: &Path) -> Result<(), EvalError> {
+    register_font()?;
+    for g in Group::ALL {
+        let curves = mean_curves(r, g);
+        if curves.is_empty() {
+            continue;
+        }
+        for ext in ["png", "svg"] {
+            let path = out.join(format!("sparsification_{}.{ext}", g.name()));
+            let size = (800, 500);
+            let drawn = if ext == "png" {
+                draw_sparsification(
+                    BitMapBackend::new(&path, size).into_drawing_area(),
+                    r,
+                    g,
+                    &curves,
+                )
+            } else {
+                draw_sparsification(
+                    SVGBackend::new(&path, size).into_drawing_area(),
+                    r,
+                    g,
+                    &curves,
+                )
+            };
+            drawn.map_err(|e| EvalError::Plot {
+                what: format!("sparsification ({})", g.name()),
+                message: e.to_string(),
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// Per method with an uncertainty in group `g`: (method, mean σ curve, mean oracle curve).
+fn mean_curves(r: &Results, g: Group) -> Vec<(usize, Vec<f64>, Vec<f64>)> {
+    (0..r.methods.len())
+        .filter_map(|m| {
+            let us: Vec<_> = r
+                .rows
+                .iter()
+                .filter(|row| row.method == m && g.contains(row.condition))
+                .filter_map(|row| row.uncertainty.as_ref())
+                .collect();
+            if us.is_empty() {
+                return None;
+            }
+            let mean = |pick: fn(&Sparsification) -> &Vec<f64>| -> Vec<f64> {
+                (0..FRACTIONS.len())
+                    .map(|i| us.iter().map(|u| pick(u)[i]).sum::<f64>() / us.len() as f64)
+                    .collect()
+            };
+            Some((m, mean(|u| &u.by_sigma), mean(|u| &u.oracle)))
+        })
+        .collect()
+}
+
+fn draw_sparsification<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    r: &Results,
+    g: Group,
+    curves: &[(usize, Vec<f64>, Vec<f64>)],
+) -> PlotResult
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let hi = curves
+        .iter()
+        .flat_map(|(_, s, o)| s.iter().chain(o))
+        .fold(0.0f64, |a, &b| a.max(b));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("Sparsification, {} frames (mean over frames)", g.name()),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(52)
+        .build_cartesian_2d(0.0..1.0, 0.0..(1.05 * hi.max(1e-6)))?;
+    chart
+        .configure_mesh()
+        .x_desc("fraction of pixels removed, most uncertain first")
+        .y_desc("MAE of the pixels kept (m)")
+        .draw()?;
+    for (m, by_sigma, oracle) in curves {
+        let c = color(*m);
+        let name = &r.methods[*m];
+        let line = |v: &[f64]| -> Vec<(f64, f64)> {
+            FRACTIONS.iter().copied().zip(v.iter().copied()).collect()
+        };
+        chart
+            .draw_series(LineSeries::new(line(by_sigma), c.stroke_width(2)))?
+            .label(format!("{name}: by σ"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart
+            .draw_series(DashedLineSeries::new(line(oracle), 6, 4, c.stroke_width(1)))?
+            .label(format!("{name}: oracle (by true error)"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(1)));
+        let flat = vec![by_sigma[0]; FRACTIONS.len()];
+        chart
+            .draw_series(DashedLineSeries::new(
+                line(&flat),
+                2,
+                4,
+                c.mix(0.6).stroke_width(1),
+            ))?
+            .label(format!("{name}: random order"))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], c.mix(0.6).stroke_width(1))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()?;

@@ -1,7 +1,7 @@
 //! The per-frame record: what the metrics node publishes and appends to `frames.jsonl` for
 //! every frame, and what `gradeflow eval` reads back.
 
-use crate::{Condition, MetricValues};
+use crate::{Condition, MetricValues, Sparsification};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -31,6 +31,9 @@ pub struct FrameMetrics {
     pub values: MetricValues,
     /// Why the values need care; empty for a clean frame.
     pub flags: Vec<Flag>,
+    /// How the method's per-pixel uncertainty ranks its errors, for a method that gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<Sparsification>,
 }
 
 /// One frame: its stratum, the smoke reading, and every method's metrics.
@@ -142,6 +145,30 @@ mod tests {
             lines += 1;
         }
         assert_eq!(lines, 1000);
+    }
+
+    #[test]
+    fn a_methods_uncertainty_round_trips_through_a_line() {
+        let e: Vec<f32> = (0..100).map(|i| i as f32 / 100.0).collect();
+        let mut r = FrameRecord::from_line(LINE).unwrap();
+        let cfar = r.methods.get_mut("cfar").unwrap();
+        cfar.uncertainty = Sparsification::of(&e, &e);
+        let back = FrameRecord::from_line(&r.to_line().unwrap()).unwrap();
+        let (a, b) = (
+            r.methods["cfar"].uncertainty.as_ref().unwrap(),
+            back.methods["cfar"].uncertainty.as_ref().unwrap(),
+        );
+        assert_eq!(a.spearman, b.spearman);
+        // To a few ULPs, as serde_json parses floats (see `same_json`).
+        for (x, y) in a
+            .by_sigma
+            .iter()
+            .chain(&a.oracle)
+            .zip(b.by_sigma.iter().chain(&b.oracle))
+        {
+            assert!((x - y).abs() <= 4.0 * f64::EPSILON * x.abs(), "{x} {y}");
+        }
+        assert_eq!(back.methods["cfar"].values, r.methods["cfar"].values);
     }
 
     #[test]

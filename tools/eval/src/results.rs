@@ -1,7 +1,9 @@
 //! Every frame's value of every metric, per method: the records of a `frames.jsonl` laid out
 //! for tabulating.
 
-use crate::{Block, Condition, EvalError, FrameRecord, Group, Metric, MetricValues};
+use crate::{
+    Block, Condition, EvalError, FrameRecord, Group, Metric, MetricValues, Sparsification,
+};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -29,6 +31,8 @@ pub struct Row {
     pub block: Option<Block>,
     /// The method's metrics on the frame.
     pub values: MetricValues,
+    /// How its uncertainty ranks its errors, for a method that gives one.
+    pub uncertainty: Option<Sparsification>,
 }
 
 impl Row {
@@ -88,6 +92,7 @@ impl Results {
                 beta: record.beta.map_or(0.0, f64::from),
                 block,
                 values: metrics.values,
+                uncertainty: metrics.uncertainty,
             });
         }
     }

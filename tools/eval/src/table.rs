@@ -1,6 +1,8 @@
-//! The per-method table: one row per method and group of frames, the median of every metric
-//! (CSV), and the same with interquartile ranges (Markdown).
+//! The per-method tables: one row per method and group of frames, the median of every metric
+//! (CSV) and the same with interquartile ranges (Markdown); and the mean of every metric with
+//! its 95 % block-bootstrap interval, what orderings of methods are read from.
 
+use crate::bootstrap::{self, RESAMPLES};
 use crate::{Group, Metric, Quartiles, Results};
 use std::fmt::Write as _;
 
@@ -86,6 +88,65 @@ pub fn medians(r: &Results) -> Table {
     Table { csv, markdown: md }
 }
 
+/// One row per method and group with frames: the mean of every metric over its frames with a
+/// 95 % block-bootstrap interval (whole (building, smoke episode) blocks resampled, as the
+/// paired tables do). CSV: mean, lo, hi per metric.
+pub fn means(r: &Results) -> Table {
+    let mut csv = String::from("method,condition,frames");
+    for k in Metric::ALL {
+        let _ = write!(csv, ",{k},{k}_lo,{k}_hi");
+    }
+    csv.push('\n');
+    let mut md = String::from(
+        "Mean per frame; 95 % block-bootstrap interval in brackets (2,000 resamples of (building, smoke episode) blocks); n/a: not computed.\n\n",
+    );
+    markdown_header(&mut md, &["method", "condition", "frames"]);
+    for (m, name) in r.methods.iter().enumerate() {
+        for g in Group::ALL {
+            let rows: Vec<&crate::results::Row> = r
+                .rows
+                .iter()
+                .filter(|row| row.method == m && g.contains(row.condition))
+                .collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let (cells_csv, cells_md): (Vec<String>, Vec<String>) = Metric::ALL
+                .into_iter()
+                .map(|k| {
+                    let with_value: Vec<_> = rows
+                        .iter()
+                        .filter_map(|row| row.values.get(k).map(|v| (v, row.block_key())))
+                        .collect();
+                    // A mean is the ratio of means of (value, 1).
+                    let pairs: Vec<(f64, f64)> =
+                        with_value.iter().map(|(v, _)| (*v, 1.0)).collect();
+                    let blocks: Vec<(u64, u64)> = with_value.iter().map(|(_, b)| *b).collect();
+                    match bootstrap::ratio_of_means(&pairs, &blocks, RESAMPLES, bootstrap::SEED) {
+                        Some(i) => {
+                            let d = decimals(i.point, 3);
+                            (
+                                format!("{},{},{}", i.point, i.lo, i.hi),
+                                format!("{:.d$} [{:.d$}–{:.d$}]", i.point, i.lo, i.hi),
+                            )
+                        }
+                        None => ("n/a,n/a,n/a".into(), "n/a".into()),
+                    }
+                })
+                .unzip();
+            let frames = rows.len();
+            let _ = writeln!(csv, "{name},{},{frames},{}", g.name(), cells_csv.join(","));
+            let _ = writeln!(
+                md,
+                "| {name} | {} | {frames} | {} |",
+                g.name(),
+                cells_md.join(" | ")
+            );
+        }
+    }
+    Table { csv, markdown: md }
+}
+
 /// What each group's frames amount to, under a table: buildings and smoke episodes are the
 /// units that vary independently, frames within an episode much less so.
 fn counts_table(r: &Results, md: &mut String) {
@@ -151,6 +212,7 @@ mod tests {
                     episode: frame.min(1) as u64,
                 }),
                 values,
+                uncertainty: None,
             });
         }
         let t = medians(&r);
@@ -176,5 +238,28 @@ mod tests {
             t.markdown
         );
         assert!(t.markdown.contains("| all | 3 | 1 | 2 |"), "{}", t.markdown);
+
+        let means = means(&r);
+        let lines: Vec<&str> = means.csv.lines().collect();
+        assert!(lines[0].starts_with("method,condition,frames,MAE,MAE_lo,MAE_hi,AbsRel"));
+        // Mean MAE over all three frames, 7/3; its interval spans the block means 1 and 3.
+        let all: Vec<f64> = lines[1]
+            .split(',')
+            .skip(3)
+            .take(3)
+            .map(|x| x.parse().unwrap())
+            .collect();
+        assert!((all[0] - 7.0 / 3.0).abs() < 1e-12, "{}", lines[1]);
+        assert!(
+            all[1] >= 1.0 && all[2] <= 3.0 && all[1] < all[0] && all[0] < all[2],
+            "{all:?}"
+        );
+        assert!(
+            means
+                .markdown
+                .contains("| m | clear | 1 | 1.000 [1.000–1.000] | n/a |"),
+            "{}",
+            means.markdown
+        );
     }
 }

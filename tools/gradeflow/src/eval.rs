@@ -1,8 +1,9 @@
 //! `gradeflow eval`: run an evaluation graph over a held-out split and turn the metrics
-//! node's per-frame results into the paper's tables (Markdown and CSV) and plots (PNG and
-//! SVG): the CDF of each metric per method, and each metric against smoke density. With
+//! node's per-frame results into the paper's tables (Markdown and CSV: medians with IQRs,
+//! means with block-bootstrap intervals) and plots (PNG and SVG): the CDF of each metric per method, and each metric against smoke density. With
 //! `--paired A:B` it also compares two methods frame by frame (same frames, same conditions),
-//! which a table of per-method medians over different frames cannot.
+//! which a table of per-method medians over different frames cannot. For a method whose
+//! uncertainty the metrics node scores, `uncertainty.{md,csv}` and the sparsification plots.
 //!
 //! The statistics, tables and plots are `gradeflow-eval`'s; this module parses the arguments,
 //! runs the graph and writes the files.
@@ -12,7 +13,7 @@ mod gallery;
 mod graph;
 
 use anyhow::{Context, Result, bail};
-use gradeflow_eval::{Results, paired, plot, table};
+use gradeflow_eval::{Results, paired, plot, table, uncertainty};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -63,8 +64,17 @@ pub fn run(args: EvalArgs) -> Result<std::process::ExitCode> {
     let medians = table::medians(&results);
     std::fs::write(out.join("table.csv"), &medians.csv)?;
     std::fs::write(out.join("table.md"), &medians.markdown)?;
+    let means = table::means(&results);
+    std::fs::write(out.join("means.csv"), &means.csv)?;
+    std::fs::write(out.join("means.md"), &means.markdown)?;
     plot::plots(&results, &out)?;
     println!("{}", medians.markdown);
+    if let Some(t) = uncertainty::table(&results) {
+        std::fs::write(out.join("uncertainty.csv"), &t.csv)?;
+        std::fs::write(out.join("uncertainty.md"), &t.markdown)?;
+        plot::sparsification(&results, &out)?;
+        println!("{}", t.markdown);
+    }
     if !args.paired.is_empty() {
         let pairs = args
             .paired
