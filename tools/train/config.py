@@ -1,6 +1,7 @@
 """Chosen widths and the diffusion schedule: one place, used by training, export and evaluation.
-V3 is what models/grade-sim/ ships; V4 is the v4 recipe's structure (issue 15: no full-resolution
-convs, GroupNorm as LayerNormalization, the radar patch embedding as a MatMul)."""
+V4 is what models/grade-sim/ ships, the v4 recipe's structure (issue 15: no full-resolution
+convs, GroupNorm as LayerNormalization, the radar patch embedding as a MatMul); V3 the one
+before, for export_candidates.py and compare_structures.py."""
 import models as M
 
 V3 = dict(

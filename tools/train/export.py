@@ -1,12 +1,16 @@
-"""Export GRADE-sim models to ONNX (opset 17, static batch-1 shapes of docs/models.md), check them
-with onnx.checker and onnxruntime against PyTorch, and write parity tensors.
+"""Export GRADE-sim models to ONNX (opset 17, the batch-1 shapes of docs/models.md), check them
+with onnx.checker and onnxruntime against PyTorch, and write parity tensors. The U-Net alone has
+a symbolic batch `N` on `sample`, `timestep` and `model_output` (guidance stays batch 1 and
+broadcasts), so the diffusion node can draw K samples in one call per step; its parity is also
+checked at batch BATCH_CHECK.
 
     python tools/train/export.py --ckpt /work/ckpt4 --out /work/stage-models4     # trained (v4)
     python tools/train/export.py --random --out /tmp/random-v4                     # untrained
 
 A trained export also writes <out>/training_manifest.json: every stage's manifest of
 <ckpt>/stages/ (args, seeds, steps, wall time, validation figures, weight hashes) and the
-SHA-256 of every exported file, for the model card to quote.
+SHA-256 of every file of <out>, for the model card to quote (with `--only`, added to the
+stages the manifest already records).
 """
 import argparse
 import json
@@ -24,6 +28,9 @@ import common as C  # noqa: E402
 from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, VERSIONS, build  # noqa: E402
 
 OPSET = 17
+# Models exported with a symbolic batch axis: {name: {tensor: axis}}.
+BATCHED = {"unet": {"sample": 0, "timestep": 0, "model_output": 0}}
+BATCH_CHECK = 4
 
 
 def io_spec(name, net):
@@ -82,8 +89,10 @@ def export_one(name, net, out_dir, parity_dir, sample=None, file=None):
     with torch.no_grad():
         ref = net(*args)
         ref = ref if isinstance(ref, tuple) else (ref,)
+        dynamic = {t: {axis: "N"} for t, axis in BATCHED.get(name, {}).items()}
         torch.onnx.export(net, args, path, input_names=[n for n, _ in ins], output_names=outs,
-                          opset_version=OPSET, dynamo=False, do_constant_folding=True)
+                          opset_version=OPSET, dynamo=False, do_constant_folding=True,
+                          dynamic_axes=dynamic or None)
     import onnx
     import onnxruntime as ort
     # Ops tract runs slowly, rewritten exactly; the parity check below runs on the result.
@@ -108,11 +117,38 @@ def export_one(name, net, out_dir, parity_dir, sample=None, file=None):
         err = float(np.abs(r - g).max()) / scale
         worst = max(worst, err)
         np.save(os.path.join(parity_dir, name, f"out.{n}.npy"), r.astype(np.float32))
+    if name in BATCHED:
+        worst = max(worst, batch_parity(net, sess, ins, outs, feeds, BATCHED[name]))
     status = "OK" if worst <= 1e-4 else "FAIL"
     print(f"{name}: {os.path.getsize(path) / 1e6:.2f} MB, params {sum(p.numel() for p in net.parameters())}, "
           f"ORT vs torch max rel err {worst:.2e} {status}", flush=True)
     if worst > 1e-4:
         raise SystemExit(f"parity failure in {name}")
+    return worst
+
+
+def batch_parity(net, sess, ins, outs, feeds, axes, batch=BATCH_CHECK):
+    """onnxruntime against PyTorch at `batch` on the batched tensors (each row its own draw),
+    the others as given; the worst relative error."""
+    rng = np.random.default_rng(99)
+    batched = dict(feeds)
+    for n, axis in axes.items():
+        if n in feeds:
+            reps = [1] * feeds[n].ndim
+            reps[axis] = batch
+            x = np.tile(feeds[n], reps)
+            if n != "timestep":  # one timestep for the whole batch, as the sampler runs it
+                x = x + 0.1 * rng.standard_normal(x.shape).astype(np.float32)
+            batched[n] = x.astype(np.float32)
+    with torch.no_grad():
+        ref = net(*(torch.from_numpy(batched[n]) for n, _ in ins))
+    ref = ref if isinstance(ref, tuple) else (ref,)
+    got = sess.run(outs, batched)
+    worst = 0.0
+    for r, g in zip(ref, got):
+        r = r.numpy()
+        assert r.shape == g.shape and r.shape[0] == batch, (r.shape, g.shape)
+        worst = max(worst, float(np.abs(r - g).max()) / max(float(np.abs(r).max()), 1e-6))
     return worst
 
 
@@ -140,6 +176,8 @@ def main():
             torch.nn.init.normal_(nets["refiner"].out[1].weight, std=0.05)
     else:
         for name, net in nets.items():
+            if a.only and name not in a.only:
+                continue
             p = os.path.join(a.ckpt, f"{name}.pt")
             if not os.path.exists(p):
                 raise SystemExit(f"missing checkpoint {p}")
@@ -155,11 +193,17 @@ def main():
         json.dump(DEPTH_NORMALIZATION, f, indent=2)
         f.write("\n")
     if not a.random:
-        write_manifest(a.ckpt, a.out)
+        write_manifest(a.ckpt, a.out, keep=bool(a.only))
 
 
-def write_manifest(ckpt, out):
+def write_manifest(ckpt, out, keep=False):
+    """<out>/training_manifest.json from <ckpt>/stages/; `keep`: over the stages an existing
+    manifest records (an `--only` export adds its stages to those of the models it keeps)."""
+    path = os.path.join(out, "training_manifest.json")
     stages = {}
+    if keep and os.path.exists(path):
+        with open(path) as f:
+            stages = json.load(f)["stages"]
     for p in sorted(glob.glob(os.path.join(ckpt, "stages", "*.json"))):
         with open(p) as f:
             stages[os.path.basename(p)[:-5]] = json.load(f)
@@ -167,7 +211,7 @@ def write_manifest(ckpt, out):
     C.write_json_atomic({"stages": stages,
                          "files_sha256": {os.path.basename(p): C.file_sha256(p) for p in files
                                           if not p.endswith("training_manifest.json")}},
-                        os.path.join(out, "training_manifest.json"))
+                        path)
 
 
 if __name__ == "__main__":

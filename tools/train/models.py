@@ -36,8 +36,9 @@ class ManualGroupNorm(nn.Module):
 class LayerNormGroupNorm(nn.Module):
     """GroupNorm written as one LayerNormalization over each group's (C/G, H, W) values (ONNX
     opset 17 LayerNormalization, which tract runs as a single fused op) and a per-channel
-    affine (a Mul and an Add). Numerically == nn.GroupNorm; fixed shapes, so the graph has no
-    Shape ops."""
+    affine (a Mul and an Add). Numerically == nn.GroupNorm. The per-group size is a constant of
+    the exported graph (int() under tracing) and the batch is -1, so a model exported with a
+    symbolic batch (export.py BATCHED) keeps it."""
 
     def __init__(self, groups, ch, eps=1e-5):
         super().__init__()
@@ -46,9 +47,9 @@ class LayerNormGroupNorm(nn.Module):
         self.bias = nn.Parameter(torch.zeros(ch))
 
     def forward(self, x):
-        n, c, h, w = x.shape
-        y = x.reshape(n, self.g, (c // self.g) * h * w)
-        y = F.layer_norm(y, ((c // self.g) * h * w,), eps=self.eps).reshape(n, c, h, w)
+        c, h, w = (int(d) for d in x.shape[1:])
+        k = (c // self.g) * h * w
+        y = F.layer_norm(x.reshape(-1, self.g, k), (k,), eps=self.eps).reshape(-1, c, h, w)
         return y * self.weight.view(1, c, 1, 1) + self.bias.view(1, c, 1, 1)
 
 

@@ -44,7 +44,7 @@ def main():
         return {"val_mae_m": float(np.mean(err)), "val_radar_depth_mae_m": float(np.mean(err_in))}
 
     C.train(a, "refiner", {"refiner": net}, list(net.parameters()), step, ["refiner"], validate,
-            extra={"frozen": {"radar_depth": C.weights_sha256(C.load_state(a.ckpt, "radar_depth"))}})
+            extra={"frozen": cache_conditions.inputs(a.ckpt)})
 
 
 if __name__ == "__main__":
