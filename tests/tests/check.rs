@@ -270,7 +270,7 @@ params = { model = "rgb_guidance.onnx" }
 inputs = { rgb = "camera/tensor" }
 [node.outputs.features]
 dtype = "f32"
-shape = [17920]
+shape = [12288]
 [[node]]
 id = "diffusion"
 exec = "gradeflow-diffusion"

@@ -8,13 +8,14 @@ use gradeflow_onnx::parity::{read_inputs, read_npy};
 use gradeflow_onnx::{Backend, Model};
 use std::path::{Path, PathBuf};
 
-const MODELS: [&str; 6] = [
+const MODELS: [&str; 7] = [
     "radar_depth",
     "rgb_guidance",
     "vae_encoder",
     "vae_decoder",
     "unet",
     "rgb_depth",
+    "refiner",
 ];
 
 fn models() -> PathBuf {

@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 const H: usize = 128;
 const W: usize = 256;
 const IMAGE: [u64; 3] = [H as u64, W as u64, 3];
-/// The values of the residuals the shipped model makes: `guidance_mid` (1,536),
-/// `guidance_up1` (12,288) and `guidance_up2` (4,096).
-const K: u64 = 17920;
+/// The values of the residuals the shipped (v4) model makes: `guidance_mid` [1, 32, 4, 8]
+/// (1,024), `guidance_up2` [1, 24, 8, 16] (3,072) and `guidance_up1` [1, 16, 16, 32] (8,192).
+const K: u64 = 12288;
 
 /// The repository root: the graph directory the default `model` paths are relative to.
 fn root() -> PathBuf {
