@@ -4,6 +4,10 @@
 # and ≥ 9.5 Hz with no drops beside the busy loop.
 #
 #   tools/bench/budget.sh [FRAMES] [OUT_DIR]     (default 300 frames, docs/bench/budget)
+#   GRAPH=other.toml tools/bench/budget.sh ...    (a variant of the default graph; its model
+#                                                  paths relative to the repository root)
+#   SAMPLES=4 tools/bench/budget.sh ...           (the diffusion node draws 4 samples a frame
+#                                                  and publishes their spread, `uncertainty`)
 #
 # Per node: CPU per source frame (a node that handles only some frames, like metrics with
 # score_every, counts at its share), rate, latency and drops, from the run summaries
@@ -20,7 +24,20 @@ hog=
 trap '[ -n "$hog" ] && kill $hog 2>/dev/null; rm -rf "$tmp"' EXIT
 # A renamed copy, so a graph.toml already running on this host does not refuse it.
 sed -e "s|name = \"default\"|name = \"budget-$$\"|" -e "s|\"models/|\"$root/models/|" \
-    graph.toml > "$tmp/graph.toml"
+    "${GRAPH:-graph.toml}" > "$tmp/graph.toml"
+if [ -n "${SAMPLES:-}" ]; then
+    python3 - "$tmp/graph.toml" "$SAMPLES" <<'PY'
+import re, sys
+path, k = sys.argv[1], int(sys.argv[2])
+g = open(path).read()
+node = re.search(r'\[\[node\]\]\nid = "diffusion"\n.*?(?=\n\[\[node\]\]|\Z)', g, re.S)
+if not node or "params = { " not in node.group(0):
+    sys.exit(f"{path}: no diffusion node with inline params to give samples = {k}")
+body = node.group(0).replace("params = { ", f"params = {{ samples = {k}, ", 1)
+body += '\n[node.outputs.uncertainty]\ndtype = "f32"\nshape = [128, 256]\n'
+open(path, "w").write(g[:node.start()] + body + g[node.end():])
+PY
+fi
 
 loads=()
 for run in idle hog; do
@@ -33,16 +50,17 @@ for run in idle hog; do
         --summary "$out/$run.json" > "$out/$run.log" 2>&1
 done
 
-python3 - "$out" "$frames" "${loads[@]}" <<'PY'
+python3 - "$out" "$frames" "${GRAPH:-graph.toml}" "${SAMPLES:-}" "${loads[@]}" <<'PY'
 import json, os, sys
-out, frames, loads = sys.argv[1], sys.argv[2], sys.argv[3:]
+out, frames, graph, samples, loads = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
+env = (f"GRAPH={graph} " if graph != "graph.toml" else "") + (f"SAMPLES={samples} " if samples else "")
 with open("/proc/cpuinfo") as f:
     cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
 runs = {r: json.load(open(f"{out}/{r}.json")) for r in ["idle", "hog"]}
-lines = [f"# The default graph's CPU budget ({frames} frames a run)\n",
+lines = [f"# CPU budget of {graph}{f', diffusion with {samples} samples a frame' if samples else ''} ({frames} frames a run)\n",
          f"Machine: {os.cpu_count()} vCPUs, {cpu}. Load average (1, 5, 15 min) at the start of "
          f"the idle run: {loads[0]}; of the run beside a one-core busy loop: {loads[1]}.",
-         f"Command: `tools/bench/budget.sh {frames}`\n",
+         f"Command: `{env}tools/bench/budget.sh {frames}`\n",
          "| node | idle: CPU ms/frame | Hz | latency p50 / p99 ms | drops | hog: CPU ms/frame | Hz | latency p50 / p99 ms | drops |",
          "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
 def cells(s, node):
