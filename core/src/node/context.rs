@@ -337,6 +337,16 @@ impl NodeContext {
         Output::open(self, self.id().to_string(), name, spec)
     }
 
+    /// Output `name` where the graph declares it (a contract's optional output), `None` where
+    /// it does not.
+    pub fn optional_output(&self, name: &str) -> Result<Option<Output>> {
+        if self.spec().outputs.contains_key(name) {
+            self.output(name).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
     /// Publish on behalf of a node of another host (`port` = `"node/output"`): the output
     /// a multi-host link republishes, under the remote producer's own service, so local
     /// consumers read it as if the producer ran here.

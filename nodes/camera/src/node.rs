@@ -126,17 +126,10 @@ fn run_sim(ctx: &mut NodeContext, p: &CameraParams) -> Result<()> {
     let building = Building::generate(p.building);
     let (fps, max_beta) = (p.scene_fps, p.max_beta);
     let rgb = ctx.output("rgb")?;
-    let optional = |name: &str| {
-        ctx.spec()
-            .outputs
-            .contains_key(name)
-            .then(|| ctx.output(name))
-            .transpose()
-    };
-    let depth = optional("depth")?;
-    let intrinsics = optional("intrinsics")?;
-    let smoke_out = optional("smoke")?;
-    let clear = optional("clear")?;
+    let depth = ctx.optional_output("depth")?;
+    let intrinsics = ctx.optional_output("intrinsics")?;
+    let smoke_out = ctx.optional_output("smoke")?;
+    let clear = ctx.optional_output("clear")?;
     let camera = if clear.is_some() {
         camera
     } else {

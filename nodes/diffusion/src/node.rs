@@ -22,10 +22,15 @@ pub struct DiffusionParams {
     #[param(path, default = "models/grade-sim")]
     pub models: PathBuf,
     /// DDIM steps, run by the directory's `unet_<steps>step.onnx` (a distilled student)
-    /// where it has one, else by `unet.onnx`; 0: no U-Net, the radar depth encoded and decoded
-    /// only (D(E(radar_depth)), the `decoded_radar` control), which takes no guidance
+    /// where it has one and `distilled` is on, else by `unet.onnx`; 0: no U-Net, the radar
+    /// depth encoded and decoded only (D(E(radar_depth)), the `decoded_radar` control), which
+    /// takes no guidance
     #[param(min = 0.0, default = 8)]
     pub steps: usize,
+    /// serve a distilled student for `steps` where one is shipped; off: the teacher
+    /// `unet.onnx` at `steps`, the undistilled control a student must beat
+    #[param(default = true)]
+    pub distilled: bool,
     /// noise seed; each frame draws from (seed, frame id), each of its samples from (that, k)
     #[param(min = 0.0, default = 0)]
     pub seed: u64,
@@ -121,6 +126,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
     let DiffusionParams {
         models: dir,
         steps,
+        distilled,
         seed,
         samples,
         confidence_scale_m,
@@ -139,7 +145,12 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
             format!("`{output}` is the spread of several samples: give samples ≥ 2, or drop it"),
         ));
     }
-    let files = ModelFiles::in_dir(&dir).for_steps(steps);
+    let files = ModelFiles::in_dir(&dir);
+    let files = if distilled {
+        files.for_steps(steps)
+    } else {
+        files
+    };
     let models = CheckedModels::read(&files, steps, samples).map_err(|e| match e {
         DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
             Refusal::param("steps", e.to_string())
@@ -211,17 +222,10 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
         if guided { "RGB-guided" } else { "radar only" }
     );
     let out = ctx.output("depth")?;
-    let optional = |name: &str| {
-        ctx.spec()
-            .outputs
-            .contains_key(name)
-            .then(|| ctx.output(name))
-            .transpose()
-    };
-    let uncertainty_out = optional("uncertainty")?;
-    let confidence_out = optional("confidence")?;
-    let valid_out = optional("valid")?;
-    let masked_out = optional("masked_depth")?;
+    let uncertainty_out = ctx.optional_output("uncertainty")?;
+    let confidence_out = ctx.optional_output("confidence")?;
+    let valid_out = ctx.optional_output("valid")?;
+    let masked_out = ctx.optional_output("masked_depth")?;
     let mut valid = vec![0u8; h * w];
     let mut masked = vec![0.0f32; h * w];
     let mut inputs = ctx.inputs()?;

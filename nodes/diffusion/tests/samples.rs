@@ -279,7 +279,8 @@ fn a_spread_of_one_sample_zero_steps_with_samples_and_a_fixed_batch_unet_are_ref
 }
 
 /// A directory's distilled student (`unet_<N>step.onnx`) serves its own step count; every
-/// other count is served by `unet.onnx`, here made unreadable to show which file is read.
+/// other count, and that one with `distilled = false` (the undistilled control), is served by
+/// `unet.onnx`, here made unreadable to show which file is read.
 #[test]
 fn a_distilled_student_serves_its_step_count() {
     let dir = copy_of_models();
@@ -294,4 +295,11 @@ fn a_distilled_student_serves_its_step_count() {
         .expect("unet.onnx is not a model")
         .to_string();
     assert!(teacher.contains("unet.onnx"), "{teacher}");
+    let models = dir.path().to_str().unwrap();
+    assert!(start(node().param("models", models).end("radar_depth")).is_ok());
+    let undistilled = refused(node().param("models", models).param("distilled", false));
+    assert!(
+        undistilled.contains("param \"models\"") && undistilled.contains("unet.onnx"),
+        "{undistilled}"
+    );
 }
