@@ -6,6 +6,10 @@ checked at batch BATCH_CHECK.
 
     python tools/train/export.py --ckpt /work/ckpt4 --out /work/stage-models4     # trained (v4)
     python tools/train/export.py --random --out /tmp/random-v4                     # untrained
+    python tools/train/export.py --ckpt CK --only unet_2step unet_1step           # students
+
+A distilled student `unet_<N>step` (train_distill.py) is exported under the U-Net's contract to
+<out>/unet_<N>step.onnx, the file the diffusion node serves for steps = N.
 
 A trained export also writes <out>/training_manifest.json: every stage's manifest of
 <ckpt>/stages/ (args, seeds, steps, wall time, validation figures, weight hashes) and the
@@ -16,6 +20,7 @@ import argparse
 import json
 import os
 import glob
+import re
 import sys
 
 import numpy as np
@@ -25,12 +30,18 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import models as M  # noqa: E402
 import tract_ops  # noqa: E402
 import common as C  # noqa: E402
-from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, VERSIONS, build  # noqa: E402
+from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, VERSIONS, build, build_one  # noqa: E402
 
 OPSET = 17
 # Models exported with a symbolic batch axis: {name: {tensor: axis}}.
 BATCHED = {"unet": {"sample": 0, "timestep": 0, "model_output": 0}}
 BATCH_CHECK = 4
+STUDENT = re.compile(r"unet_\d+step")
+
+
+def contract_of(name):
+    """The shipped model whose contract the file `name` honours (a student's is the U-Net's)."""
+    return "unet" if STUDENT.fullmatch(name) else name
 
 
 def io_spec(name, net):
@@ -84,12 +95,13 @@ def export_one(name, net, out_dir, parity_dir, sample=None, file=None):
     ins, outs = io_spec(name, net)
     feeds = sample if sample is not None else parity_inputs(name, ins)
     args = tuple(torch.from_numpy(feeds[n]) for n, _ in ins)
+    batched = BATCHED.get(name, {})
     name = file or name
     path = os.path.join(out_dir, f"{name}.onnx")
     with torch.no_grad():
         ref = net(*args)
         ref = ref if isinstance(ref, tuple) else (ref,)
-        dynamic = {t: {axis: "N"} for t, axis in BATCHED.get(name, {}).items()}
+        dynamic = {t: {axis: "N"} for t, axis in batched.items()}
         torch.onnx.export(net, args, path, input_names=[n for n, _ in ins], output_names=outs,
                           opset_version=OPSET, dynamo=False, do_constant_folding=True,
                           dynamic_axes=dynamic or None)
@@ -117,8 +129,8 @@ def export_one(name, net, out_dir, parity_dir, sample=None, file=None):
         err = float(np.abs(r - g).max()) / scale
         worst = max(worst, err)
         np.save(os.path.join(parity_dir, name, f"out.{n}.npy"), r.astype(np.float32))
-    if name in BATCHED:
-        worst = max(worst, batch_parity(net, sess, ins, outs, feeds, BATCHED[name]))
+    if batched:
+        worst = max(worst, batch_parity(net, sess, ins, outs, feeds, batched))
     status = "OK" if worst <= 1e-4 else "FAIL"
     print(f"{name}: {os.path.getsize(path) / 1e6:.2f} MB, params {sum(p.numel() for p in net.parameters())}, "
           f"ORT vs torch max rel err {worst:.2e} {status}", flush=True)
@@ -157,7 +169,7 @@ def main():
     ap.add_argument("--ckpt", default="/work/ckpt")
     ap.add_argument("--out", default="models/grade-sim")
     ap.add_argument("--random", action="store_true", help="export untrained (random-init) weights")
-    ap.add_argument("--only", nargs="*")
+    ap.add_argument("--only", nargs="*", help="these models (or students unet_<N>step) only")
     ap.add_argument("--version", default="v4", choices=sorted(VERSIONS), help="the structure of config.py")
     a = ap.parse_args()
     torch.manual_seed(0)
@@ -165,6 +177,12 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     parity_dir = os.path.join(a.out, "parity")
     nets = build(a.version)
+    for name in a.only or []:
+        if contract_of(name) not in nets:
+            raise SystemExit(f"--only {name}: not a model of {a.version} nor a student unet_<N>step")
+        if name not in nets:
+            nets[name] = build_one(contract_of(name), a.version)
+    selected = {n: net for n, net in nets.items() if not a.only or n in a.only}
     if a.random:
         # Untrained export: zero-initialised guidance convs would make the parity outputs all
         # zeros, so give them small random weights here (trained export: the trained weights).
@@ -175,17 +193,14 @@ def main():
         if "refiner" in nets:  # likewise its zero-initialised output conv
             torch.nn.init.normal_(nets["refiner"].out[1].weight, std=0.05)
     else:
-        for name, net in nets.items():
-            if a.only and name not in a.only:
-                continue
+        for name, net in selected.items():
             p = os.path.join(a.ckpt, f"{name}.pt")
             if not os.path.exists(p):
                 raise SystemExit(f"missing checkpoint {p}")
             net.load_state_dict(torch.load(p, map_location="cpu"))
-    for name, net in nets.items():
-        if a.only and name not in a.only:
-            continue
-        export_one(name, net, a.out, parity_dir)
+    for name, net in selected.items():
+        contract = contract_of(name)
+        export_one(contract, net, a.out, parity_dir, file=None if contract == name else name)
     with open(os.path.join(a.out, "scheduler_config.json"), "w") as f:
         json.dump(SCHEDULER_CONFIG, f, indent=2)
         f.write("\n")
