@@ -130,8 +130,13 @@ fn radar_only_frames_are_refined_with_their_own_seed_inside_the_depth_range() ->
 
 #[test]
 fn guidance_steers_a_frame_and_a_frame_without_it_is_radar_only_and_degraded() -> Result<()> {
-    let mut d =
-        DepthDiffusion::load(&ModelFiles::in_dir(&models()), 2, 1, &Backend::Tract).unwrap();
+    let mut d = DepthDiffusion::load(
+        &ModelFiles::in_dir(&models()).for_steps(2),
+        2,
+        1,
+        &Backend::Tract,
+    )
+    .unwrap();
     let radar = radar_depth();
     let g = guidance(&d);
     let k = g.len() as u64;

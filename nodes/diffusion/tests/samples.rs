@@ -54,9 +54,10 @@ fn copy_of_models() -> tempfile::TempDir {
     dir
 }
 
+/// The shipped models as the node serves them for `steps` (a distilled student where one is).
 fn load(steps: usize, samples: usize) -> DepthDiffusion {
     DepthDiffusion::load(
-        &ModelFiles::in_dir(&models()),
+        &ModelFiles::in_dir(&models()).for_steps(steps),
         steps,
         samples,
         &Backend::Tract,

@@ -1,4 +1,4 @@
-//! Both backends against PyTorch on every shipped model: the export's fixed inputs through
+//! Both backends against PyTorch on every shipped model (distilled students included): the export's fixed inputs through
 //! tract and through onnxruntime must each reproduce PyTorch's outputs to 1e-4 of their
 //! largest magnitude, and agree with each other to the same. onnxruntime is the library
 //! core/python/install.sh puts in .venv; without it these tests fail, saying so.
@@ -20,6 +20,25 @@ const MODELS: [&str; 7] = [
 
 fn models() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/grade-sim")
+}
+
+/// [`MODELS`] and the distilled students shipped beside them (`unet_<N>step.onnx`).
+fn shipped() -> Vec<String> {
+    let mut students: Vec<String> = std::fs::read_dir(models())
+        .unwrap()
+        .filter_map(|f| {
+            let name = f.unwrap().file_name().into_string().ok()?;
+            let stem = name.strip_suffix(".onnx")?;
+            let steps = stem.strip_prefix("unet_")?.strip_suffix("step")?;
+            steps.parse::<usize>().is_ok().then(|| stem.to_string())
+        })
+        .collect();
+    students.sort();
+    MODELS
+        .iter()
+        .map(|m| m.to_string())
+        .chain(students)
+        .collect()
 }
 
 /// The wheel's library in the repository's .venv.
@@ -57,7 +76,8 @@ fn outputs(name: &str, backend: &Backend) -> Vec<Vec<f32>> {
 #[test]
 fn both_backends_reproduce_pytorch_and_each_other_on_every_shipped_model() {
     let ort = onnxruntime();
-    for name in MODELS {
+    for name in shipped() {
+        let name = name.as_str();
         let tract = outputs(name, &Backend::Tract);
         let onnxruntime = outputs(name, &ort);
         let specs = Model::load(&models().join(format!("{name}.onnx")), &Backend::Tract)
