@@ -247,9 +247,11 @@ fn a_spread_of_one_sample_zero_steps_with_samples_and_a_fixed_batch_unet_are_ref
         "{zero}"
     );
 
-    // The shipped U-Net with its batch fixed at 1, as a static-shape export writes it.
+    // The U-Net the node serves for its steps with its batch fixed at 1, as a static-shape
+    // export writes it.
     let dir = copy_of_models();
-    let unet = dir.path().join("unet.onnx");
+    let unet = ModelFiles::in_dir(dir.path()).for_steps(2).unet;
+    let unet_name = unet.file_name().unwrap().to_str().unwrap().to_string();
     let mut model = ModelProto::decode(&std::fs::read(&unet).unwrap()[..]).unwrap();
     let graph = model.graph.as_mut().unwrap();
     let mut fixed_any = false;
@@ -271,12 +273,13 @@ fn a_spread_of_one_sample_zero_steps_with_samples_and_a_fixed_batch_unet_are_ref
     let fixed_batch = refused(node().param("models", dir.path().to_str().unwrap()));
     assert!(
         fixed_batch.contains("param \"models\"")
-            && fixed_batch.contains("unet.onnx")
+            && fixed_batch.contains(&unet_name)
             && fixed_batch.contains("batch axis symbolic"),
         "{fixed_batch}"
     );
     // One sample still runs on it.
-    assert!(DepthDiffusion::load(&ModelFiles::in_dir(dir.path()), 2, 1, &Backend::Tract).is_ok());
+    let files = ModelFiles::in_dir(dir.path()).for_steps(2);
+    assert!(DepthDiffusion::load(&files, 2, 1, &Backend::Tract).is_ok());
 }
 
 /// A directory's distilled student (`unet_<N>step.onnx`) serves its own step count; every
