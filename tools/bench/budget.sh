@@ -8,6 +8,8 @@
 #                                                  paths relative to the repository root)
 #   SAMPLES=4 tools/bench/budget.sh ...           (the diffusion node draws 4 samples a frame
 #                                                  and publishes their spread, `uncertainty`)
+#   STEPS=1 tools/bench/budget.sh ...             (the diffusion node takes 1 DDIM step; with
+#   DISTILLED=false                                 the teacher undistilled, not the student)
 #
 # Per node: CPU per source frame (a node that handles only some frames, like metrics with
 # score_every, counts at its share), rate, latency and drops, from the run summaries
@@ -25,16 +27,24 @@ trap '[ -n "$hog" ] && kill $hog 2>/dev/null; rm -rf "$tmp"' EXIT
 # A renamed copy, so a graph.toml already running on this host does not refuse it.
 sed -e "s|name = \"default\"|name = \"budget-$$\"|" -e "s|\"models/|\"$root/models/|" \
     "${GRAPH:-graph.toml}" > "$tmp/graph.toml"
-if [ -n "${SAMPLES:-}" ]; then
-    python3 - "$tmp/graph.toml" "$SAMPLES" <<'PY'
+if [ -n "${SAMPLES:-}${STEPS:-}${DISTILLED:-}" ]; then
+    python3 - "$tmp/graph.toml" "${SAMPLES:-}" "${STEPS:-}" "${DISTILLED:-}" <<'PY'
 import re, sys
-path, k = sys.argv[1], int(sys.argv[2])
+path, k, steps, distilled = sys.argv[1:5]
 g = open(path).read()
 node = re.search(r'\[\[node\]\]\nid = "diffusion"\n.*?(?=\n\[\[node\]\]|\Z)', g, re.S)
 if not node or "params = { " not in node.group(0):
-    sys.exit(f"{path}: no diffusion node with inline params to give samples = {k}")
-body = node.group(0).replace("params = { ", f"params = {{ samples = {k}, ", 1)
-body += '\n[node.outputs.uncertainty]\ndtype = "f32"\nshape = [128, 256]\n'
+    sys.exit(f"{path}: no diffusion node with inline params to set")
+body = node.group(0)
+if steps:
+    body, n = re.subn(r"steps = \d+", f"steps = {int(steps)}", body, count=1)
+    if not n:
+        body = body.replace("params = { ", f"params = {{ steps = {int(steps)}, ", 1)
+if distilled:
+    body = body.replace("params = { ", f"params = {{ distilled = {distilled}, ", 1)
+if k:
+    body = body.replace("params = { ", f"params = {{ samples = {int(k)}, ", 1)
+    body += '\n[node.outputs.uncertainty]\ndtype = "f32"\nshape = [128, 256]\n'
 open(path, "w").write(g[:node.start()] + body + g[node.end():])
 PY
 fi
@@ -50,14 +60,19 @@ for run in idle hog; do
         --summary "$out/$run.json" > "$out/$run.log" 2>&1
 done
 
-python3 - "$out" "$frames" "${GRAPH:-graph.toml}" "${SAMPLES:-}" "${loads[@]}" <<'PY'
+python3 - "$out" "$frames" "${GRAPH:-graph.toml}" "${SAMPLES:-}" "${STEPS:-}" "${DISTILLED:-}" "${loads[@]}" <<'PY'
 import json, os, sys
-out, frames, graph, samples, loads = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
-env = (f"GRAPH={graph} " if graph != "graph.toml" else "") + (f"SAMPLES={samples} " if samples else "")
+out, frames, graph, samples, steps, distilled = sys.argv[1:7]
+loads = sys.argv[7:]
+env = ((f"GRAPH={graph} " if graph != "graph.toml" else "") + (f"SAMPLES={samples} " if samples else "")
+       + (f"STEPS={steps} " if steps else "") + (f"DISTILLED={distilled} " if distilled else ""))
+setting = ", ".join(x for x in [f"{samples} samples a frame" if samples else "",
+                                f"{steps} DDIM step(s)" if steps else "",
+                                f"distilled = {distilled}" if distilled else ""] if x)
 with open("/proc/cpuinfo") as f:
     cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
 runs = {r: json.load(open(f"{out}/{r}.json")) for r in ["idle", "hog"]}
-lines = [f"# CPU budget of {graph}{f', diffusion with {samples} samples a frame' if samples else ''} ({frames} frames a run)\n",
+lines = [f"# CPU budget of {graph}{f', diffusion with {setting}' if setting else ''} ({frames} frames a run)\n",
          f"Machine: {os.cpu_count()} vCPUs, {cpu}. Load average (1, 5, 15 min) at the start of "
          f"the idle run: {loads[0]}; of the run beside a one-core busy loop: {loads[1]}.",
          f"Command: `{env}tools/bench/budget.sh {frames}`\n",

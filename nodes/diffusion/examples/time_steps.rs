@@ -1,14 +1,16 @@
 //! What one refinement costs at each step count, in one process on one thread (tract): the
 //! 8-step teacher, each distilled student (`unet_<N>step.onnx`) and the teacher undistilled at
-//! the student's steps, and 0 steps (the autoencoder alone). Configurations alternate in
+//! the student's steps, and (one sample) 0 steps, the autoencoder alone. Configurations alternate in
 //! rounds, so a change in the machine's load touches all alike. Prints a Markdown table of
 //! median milliseconds per part (encode, DDIM steps, decode) and each total's ratio to the
 //! teacher's.
 //!
 //! ```text
 //! cargo build --release --workspace --example time_steps
-//! target/release/examples/time_steps [models/grade-sim] [runs]
+//! target/release/examples/time_steps [models/grade-sim] [runs] [samples]
 //! ```
+//!
+//! `samples` (default 1): draws per frame, batched through one U-Net call per step.
 
 use gradeflow_diffusion::{DepthDiffusion, ModelFiles, Timing};
 use gradeflow_onnx::Backend;
@@ -34,8 +36,10 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let root = PathBuf::from(args.next().unwrap_or("models/grade-sim".into()));
     let runs: usize = args.next().map_or(100, |s| s.parse().expect("runs"));
+    let samples: usize = args.next().map_or(1, |s| s.parse().expect("samples"));
     let load = |steps: usize, files: ModelFiles| {
-        DepthDiffusion::load(&files, steps, 1, &Backend::Tract).unwrap_or_else(|e| panic!("{e}"))
+        DepthDiffusion::load(&files, steps, samples, &Backend::Tract)
+            .unwrap_or_else(|e| panic!("{e}"))
     };
     let mut configs = vec![Config {
         label: format!("{TEACHER_STEPS} steps, unet.onnx (teacher)"),
@@ -60,17 +64,20 @@ fn main() {
             timings: Vec::new(),
         });
     }
-    configs.push(Config {
-        label: "0 steps (autoencoder only)".into(),
-        diffusion: load(0, ModelFiles::in_dir(&root)),
-        timings: Vec::new(),
-    });
+    if samples == 1 {
+        // 0 steps decode z_c as it is: one draw, there is nothing to sample.
+        configs.push(Config {
+            label: "0 steps (autoencoder only)".into(),
+            diffusion: load(0, ModelFiles::in_dir(&root)),
+            timings: Vec::new(),
+        });
+    }
     let [h, w] = configs[0].diffusion.depth_shape();
     // A wall receding from 1 m to 9 m: the cost does not depend on the content.
     let radar: Vec<f32> = (0..h * w)
         .map(|i| 1.0 + 8.0 * ((i % w) as f32 / w as f32))
         .collect();
-    let mut out = vec![0.0f32; h * w];
+    let mut out = vec![0.0f32; samples * h * w];
     let mut refine = |c: &mut Config, frame: u64| {
         c.diffusion
             .refine(&radar, None, frame, &mut out)
@@ -88,7 +95,7 @@ fn main() {
         }
     }
     println!(
-        "one thread (tract), batch 1, {runs} refinements per configuration in rounds of {ROUND}, interleaved"
+        "one thread (tract), {samples} sample(s) per frame, {runs} refinements per configuration in rounds of {ROUND}, interleaved"
     );
     println!(
         "| configuration | encode (ms) | DDIM steps (ms) | decode (ms) | total (ms) | total / teacher | steps / teacher |"
