@@ -1,7 +1,8 @@
-//! Both backends against PyTorch on every shipped model (distilled students included): the export's fixed inputs through
-//! tract and through onnxruntime must each reproduce PyTorch's outputs to 1e-4 of their
-//! largest magnitude, and agree with each other to the same. onnxruntime is the library
-//! core/python/install.sh puts in .venv; without it these tests fail, saying so.
+//! Both backends against PyTorch on every shipped model, distilled students included: the
+//! export's fixed inputs through tract and through onnxruntime must each reproduce PyTorch's
+//! outputs to 1e-4 of their largest magnitude, and agree with each other to the same.
+//! onnxruntime is the library core/python/install.sh puts in .venv; without it these tests
+//! fail, saying so.
 
 use gradeflow_onnx::onnxruntime::{Device, OnnxRuntime, venv_library};
 use gradeflow_onnx::parity::{read_inputs, read_npy};
