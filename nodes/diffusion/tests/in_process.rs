@@ -3,30 +3,18 @@
 //! refinement with that frame's seed, guided when its residuals arrived and flagged when
 //! they did not.
 
-use gradeflow_core::error::ExitClass;
+mod common;
+
+use common::{DEPTH, H, W, models, refused, root, start};
 use gradeflow_core::graph::AlignPolicy;
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run, fixed};
+use gradeflow_core::testing::{NodeTest, fixed};
 use gradeflow_diffusion::node::frame_seed;
 use gradeflow_diffusion::{
-    CheckedModels, DepthDiffusion, DepthNormalization, ModelFiles, contract, run, validate,
+    CheckedModels, DepthDiffusion, DepthNormalization, ModelFiles, contract,
 };
 use gradeflow_onnx::Backend;
 use gradeflow_onnx::parity::read_npy;
-use std::path::{Path, PathBuf};
-
-const H: usize = 128;
-const W: usize = 256;
-const DEPTH: [u64; 2] = [H as u64, W as u64];
-
-/// The repository root: the graph directory the default `models` path is relative to.
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn models() -> PathBuf {
-    root().join("models/grade-sim")
-}
 
 /// The packed guidance the shipped U-Net takes (what `rgb_guidance` publishes).
 fn guidance_len() -> u64 {
@@ -67,13 +55,6 @@ fn depth_only(test: NodeTest) -> NodeTest {
         .without_output("confidence")
         .without_output("valid")
         .without_output("masked_depth")
-}
-
-fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let checked = validate(&ctx.entry())?;
-        run(ctx, checked)
-    })
 }
 
 /// The pipeline run directly: `steps` DDIM steps, frame `frame_id`'s seed.
@@ -227,17 +208,6 @@ fn zero_steps_encode_and_decode_only() -> Result<()> {
         "guidance at 0 steps"
     );
     Ok(())
-}
-
-/// The message of a refusal at start, which is never restarted into.
-fn refused(test: NodeTest) -> String {
-    match start(test.end("radar_depth")) {
-        Ok(_) => panic!("the node started"),
-        Err(e) => {
-            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
-            e.to_string()
-        }
-    }
 }
 
 fn node(radar: &[u64]) -> NodeTest {

@@ -1,13 +1,11 @@
 //! The diffusion pipeline on the shipped models: deterministic per seed, radar-only when
 //! no guidance is given, and refusing models that do not fit together.
 
+mod common;
+
+use common::{copy_of_models, models};
 use gradeflow_diffusion::{DepthDiffusion, ModelFiles};
 use gradeflow_onnx::Backend;
-use std::path::{Path, PathBuf};
-
-fn models() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/grade-sim")
-}
 
 fn radar_depth(h: usize, w: usize) -> Vec<f32> {
     (0..h * w)
@@ -45,13 +43,7 @@ fn refinement_is_deterministic_per_seed_and_zero_guidance_is_radar_only() {
 
 #[test]
 fn models_that_do_not_fit_together_are_refused_by_name() {
-    let dir = tempfile::tempdir().unwrap();
-    for f in std::fs::read_dir(models()).unwrap() {
-        let f = f.unwrap().path();
-        if f.is_file() {
-            std::fs::copy(&f, dir.path().join(f.file_name().unwrap())).unwrap();
-        }
-    }
+    let dir = copy_of_models();
     let mut files = ModelFiles::in_dir(dir.path());
     files.vae_encoder = dir.path().join("vae_decoder.onnx");
     let err = DepthDiffusion::load(&files, 8, 1, &Backend::Tract)

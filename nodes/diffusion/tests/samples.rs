@@ -3,30 +3,19 @@
 //! spread and a confidence; what cannot be drawn is refused before the first frame, naming
 //! the param or the model.
 
-use gradeflow_core::error::ExitClass;
+mod common;
+
+use common::{DEPTH, H, W, copy_of_models, models, refused, root, start};
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run, fixed};
+use gradeflow_core::testing::{NodeTest, fixed};
 use gradeflow_diffusion::consistency::{VALID, ValidityRule};
 use gradeflow_diffusion::node::frame_seed;
 use gradeflow_diffusion::spread::{confidence, summarize};
-use gradeflow_diffusion::{DepthDiffusion, ModelFiles, contract, run, sample_seed, validate};
+use gradeflow_diffusion::{DepthDiffusion, ModelFiles, contract, sample_seed};
 use gradeflow_onnx::Backend;
 use prost::Message;
-use std::path::{Path, PathBuf};
 use tract_onnx::pb::ModelProto;
 use tract_onnx::pb::tensor_shape_proto::dimension;
-
-const H: usize = 128;
-const W: usize = 256;
-const DEPTH: [u64; 2] = [H as u64, W as u64];
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn models() -> PathBuf {
-    root().join("models/grade-sim")
-}
 
 /// A wall receding from 1 m at the left to 9 m at the right, with a near box in the middle.
 fn radar_depth() -> Vec<f32> {
@@ -40,18 +29,6 @@ fn radar_depth() -> Vec<f32> {
             }
         })
         .collect()
-}
-
-/// A temporary copy of the shipped model directory, for tests that alter a file of it.
-fn copy_of_models() -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    for f in std::fs::read_dir(models()).unwrap() {
-        let f = f.unwrap().path();
-        if f.is_file() {
-            std::fs::copy(&f, dir.path().join(f.file_name().unwrap())).unwrap();
-        }
-    }
-    dir
 }
 
 /// The shipped models as the node serves them for `steps` (a distilled student where one is).
@@ -108,23 +85,6 @@ fn batched_samples_are_single_sample_refinements_each_with_its_own_seed() {
 }
 
 /// The message of a refusal at start, which is never restarted into.
-fn refused(test: NodeTest) -> String {
-    match start(test.end("radar_depth")) {
-        Ok(_) => panic!("the node started"),
-        Err(e) => {
-            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
-            e.to_string()
-        }
-    }
-}
-
-fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let checked = validate(&ctx.entry())?;
-        run(ctx, checked)
-    })
-}
-
 fn node() -> NodeTest {
     NodeTest::new(contract())
         .graph_dir(root())
