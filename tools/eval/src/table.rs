@@ -3,6 +3,7 @@
 //! its 95 % block-bootstrap interval, what orderings of methods are read from.
 
 use crate::bootstrap::{self, RESAMPLES};
+use crate::results::Row;
 use crate::{Group, Metric, Quartiles, Results};
 use std::fmt::Write as _;
 
@@ -49,41 +50,19 @@ pub fn medians(r: &Results) -> Table {
         "Median per frame, interquartile range in brackets; n/a: not computed (no LPIPS network configured).\n\n",
     );
     markdown_header(&mut md, &["method", "condition", "frames"]);
-    for (m, name) in r.methods.iter().enumerate() {
-        for g in Group::ALL {
-            let frames = r
-                .rows
-                .iter()
-                .filter(|row| row.method == m && g.contains(row.condition))
-                .count();
-            if frames == 0 {
-                continue;
+    method_rows(r, &mut csv, &mut md, |m, g, _, k| {
+        let values = r.values(m, k, |row| g.contains(row.condition));
+        match Quartiles::of(&values) {
+            Some(q) => {
+                let d = decimals(q.median, 3);
+                (
+                    format!("{:.*}", decimals(q.median, 4).max(4), q.median),
+                    format!("{:.d$} [{:.d$}–{:.d$}]", q.median, q.q1, q.q3),
+                )
             }
-            let (cells_csv, cells_md): (Vec<String>, Vec<String>) = Metric::ALL
-                .into_iter()
-                .map(|k| {
-                    let values = r.values(m, k, |row| g.contains(row.condition));
-                    match Quartiles::of(&values) {
-                        Some(q) => {
-                            let d = decimals(q.median, 3);
-                            (
-                                format!("{:.*}", decimals(q.median, 4).max(4), q.median),
-                                format!("{:.d$} [{:.d$}–{:.d$}]", q.median, q.q1, q.q3),
-                            )
-                        }
-                        None => ("n/a".into(), "n/a".into()),
-                    }
-                })
-                .unzip();
-            let _ = writeln!(csv, "{name},{},{frames},{}", g.name(), cells_csv.join(","));
-            let _ = writeln!(
-                md,
-                "| {name} | {} | {frames} | {} |",
-                g.name(),
-                cells_md.join(" | ")
-            );
+            None => ("n/a".into(), "n/a".into()),
         }
-    }
+    });
     counts_table(r, &mut md);
     Table { csv, markdown: md }
 }
@@ -101,9 +80,39 @@ pub fn means(r: &Results) -> Table {
         "Mean per frame; 95 % block-bootstrap interval in brackets (2,000 resamples of (building, smoke episode) blocks); n/a: not computed.\n\n",
     );
     markdown_header(&mut md, &["method", "condition", "frames"]);
+    method_rows(r, &mut csv, &mut md, |_, _, rows, k| {
+        let with_value: Vec<_> = rows
+            .iter()
+            .filter_map(|row| row.values.get(k).map(|v| (v, row.block_key())))
+            .collect();
+        // A mean is the ratio of means of (value, 1).
+        let pairs: Vec<(f64, f64)> = with_value.iter().map(|(v, _)| (*v, 1.0)).collect();
+        let blocks: Vec<(u64, u64)> = with_value.iter().map(|(_, b)| *b).collect();
+        match bootstrap::ratio_of_means(&pairs, &blocks, RESAMPLES, bootstrap::SEED) {
+            Some(i) => {
+                let d = decimals(i.point, 3);
+                (
+                    format!("{},{},{}", i.point, i.lo, i.hi),
+                    format!("{:.d$} [{:.d$}–{:.d$}]", i.point, i.lo, i.hi),
+                )
+            }
+            None => ("n/a,n/a,n/a".into(), "n/a".into()),
+        }
+    });
+    Table { csv, markdown: md }
+}
+
+/// Every (method, group) with frames as one CSV and one Markdown row: method, group, frames,
+/// then `cell(method, group, its rows, metric)` as (CSV, Markdown) per metric.
+fn method_rows(
+    r: &Results,
+    csv: &mut String,
+    md: &mut String,
+    cell: impl Fn(usize, Group, &[&Row], Metric) -> (String, String),
+) {
     for (m, name) in r.methods.iter().enumerate() {
         for g in Group::ALL {
-            let rows: Vec<&crate::results::Row> = r
+            let rows: Vec<&Row> = r
                 .rows
                 .iter()
                 .filter(|row| row.method == m && g.contains(row.condition))
@@ -113,26 +122,7 @@ pub fn means(r: &Results) -> Table {
             }
             let (cells_csv, cells_md): (Vec<String>, Vec<String>) = Metric::ALL
                 .into_iter()
-                .map(|k| {
-                    let with_value: Vec<_> = rows
-                        .iter()
-                        .filter_map(|row| row.values.get(k).map(|v| (v, row.block_key())))
-                        .collect();
-                    // A mean is the ratio of means of (value, 1).
-                    let pairs: Vec<(f64, f64)> =
-                        with_value.iter().map(|(v, _)| (*v, 1.0)).collect();
-                    let blocks: Vec<(u64, u64)> = with_value.iter().map(|(_, b)| *b).collect();
-                    match bootstrap::ratio_of_means(&pairs, &blocks, RESAMPLES, bootstrap::SEED) {
-                        Some(i) => {
-                            let d = decimals(i.point, 3);
-                            (
-                                format!("{},{},{}", i.point, i.lo, i.hi),
-                                format!("{:.d$} [{:.d$}–{:.d$}]", i.point, i.lo, i.hi),
-                            )
-                        }
-                        None => ("n/a,n/a,n/a".into(), "n/a".into()),
-                    }
-                })
+                .map(|k| cell(m, g, &rows, k))
                 .unzip();
             let frames = rows.len();
             let _ = writeln!(csv, "{name},{},{frames},{}", g.name(), cells_csv.join(","));
@@ -144,7 +134,6 @@ pub fn means(r: &Results) -> Table {
             );
         }
     }
-    Table { csv, markdown: md }
 }
 
 /// What each group's frames amount to, under a table: buildings and smoke episodes are the
@@ -175,7 +164,6 @@ fn counts_table(r: &Results, md: &mut String) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::results::Row;
     use crate::{Condition, MetricValues};
 
     #[test]
