@@ -16,8 +16,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-/// Frames the sources emit (10 Hz): long enough for one kill of each node 4 s apart.
-const FRAMES: u64 = 420;
+/// Frames the sources emit (10 Hz): long enough for one kill of each of the 10 nodes 4 s
+/// apart, after 2 s, and the last one's 4 s of watching. The sources keep the run's clock
+/// through restarts (`NodeContext::pacer`), so the run ends `FRAMES / 10` s after it started.
+const FRAMES: u64 = 460;
 const RESUME_WITHIN: Duration = Duration::from_secs(2);
 const KILL_EVERY: Duration = Duration::from_secs(4);
 

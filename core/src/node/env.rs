@@ -16,3 +16,6 @@ pub const HOST: &str = "GRADEFLOW_HOST";
 pub const COUNTERS: &str = "GRADEFLOW_COUNTERS";
 /// The graph's delivery profile the run applies ([`crate::graph::Graph::with_profile`]).
 pub const PROFILE: &str = "GRADEFLOW_PROFILE";
+/// Wall-clock time (ns since the UNIX epoch) the run's sources count their frame slots
+/// from: when the supervisor started the run ([`crate::node::NodeContext::pacer`]).
+pub const CLOCK_ORIGIN: &str = "GRADEFLOW_CLOCK_ORIGIN_NS";

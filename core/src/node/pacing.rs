@@ -21,44 +21,34 @@ fn clock_duration(secs: f64) -> Duration {
         .min(MAX_CLOCK_WAIT)
 }
 
-/// Where an earlier incarnation of a node stopped: the next frame id it would have sent,
-/// and the acquisition time of the last one it did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Resume {
-    next: u64,
-    last_acq_ns: u64,
-}
-
-/// The furthest any output of the counters got; `None` when nothing was sent yet.
-fn resume_point(snapshot: &Snapshot) -> Option<Resume> {
+/// Where an earlier incarnation of a node stopped: the next frame id it would have sent.
+fn resume_point(snapshot: &Snapshot) -> Option<u64> {
     (0..snapshot.outputs.len())
-        .map(|o| {
-            (
-                snapshot.output(o, OutputCount::NextFrameId),
-                snapshot.output(o, OutputCount::LastAcqNs),
-            )
-        })
+        .map(|o| snapshot.output(o, OutputCount::NextFrameId))
         .max()
-        .filter(|(next, _)| *next > 0)
-        .map(|(next, last_acq_ns)| Resume { next, last_acq_ns })
+        .filter(|next| *next > 0)
 }
 
-/// Yields source frame ids at a fixed rate (see [`NodeContext::pacer`]).
+/// Yields source frame ids at a fixed rate (see [`NodeContext::pacer`]): frame `n` is due
+/// at `anchor + n·period`, on slots that are whole periods since the UNIX epoch.
 pub struct Pacer {
     period: Duration,
-    next: Instant,
+    /// When frame 0 is due: the first slot from the graph's clock origin.
+    anchor: Instant,
     frame: u64,
 }
 
 impl Pacer {
-    /// A pacer at `rate_hz` (0: as fast as consumers take frames) whose first frame is due
-    /// at `now`. After a restart (`resume`), a source whose consumers are all latest-only
-    /// (`free_running`) skips the slots that passed while it was down, `now_ns` being the
-    /// wall clock; one held back by a lossless consumer goes on from where it stopped.
+    /// A pacer at `rate_hz` (0: as fast as consumers take frames) whose frame 0 is due at
+    /// the first slot from `origin_ns` (wall clock; `now_ns` when none is given), `now_ns`
+    /// being the wall clock at `now`. A restarted source goes on at `resume`, or, when its
+    /// consumers are all latest-only (`free_running`), at the slot in progress if that is
+    /// later: nothing held its partners back while it was down.
     fn new(
         rate_hz: f64,
-        resume: Option<Resume>,
+        resume: Option<u64>,
         free_running: bool,
+        origin_ns: Option<u64>,
         now: Instant,
         now_ns: u64,
     ) -> Pacer {
@@ -67,31 +57,48 @@ impl Pacer {
         } else {
             Duration::ZERO
         };
-        let frame = match resume {
-            Some(r) if free_running && !period.is_zero() => {
-                let down = now_ns.saturating_sub(r.last_acq_ns) as f64;
-                let slots = (down / period.as_nanos() as f64).round() as u64;
-                r.next - 1 + slots.max(1)
-            }
-            Some(r) => r.next,
-            None => 0,
+        let origin_ns = origin_ns.unwrap_or(now_ns);
+        let anchor_ns = match period.as_nanos() as u64 {
+            0 => origin_ns,
+            p => origin_ns.div_ceil(p).saturating_mul(p),
         };
+        let anchor = if anchor_ns >= now_ns {
+            now + Duration::from_nanos(anchor_ns - now_ns)
+        } else {
+            now.checked_sub(Duration::from_nanos(now_ns - anchor_ns))
+                .unwrap_or(now)
+        };
+        let mut frame = resume.unwrap_or(0);
+        let p = period.as_nanos();
+        if let Some(next) = resume
+            && free_running
+            && p > 0
+        {
+            let slot = now.saturating_duration_since(anchor).as_nanos() / p;
+            frame = next.max(slot as u64);
+        }
         Pacer {
             period,
-            next: now,
+            anchor,
             frame,
         }
     }
 
-    /// How long until the next frame is due.
-    fn wait(&self, now: Instant) -> Duration {
-        self.next.saturating_duration_since(now)
+    /// When the next frame is due.
+    fn due(&self) -> Instant {
+        let offset = (self.period.as_nanos() as u64).saturating_mul(self.frame);
+        self.anchor + Duration::from_nanos(offset)
     }
 
-    /// Take the frame that is due at `now` and schedule the next. A late frame does not
-    /// cause a burst: the schedule restarts from now.
-    fn take(&mut self, now: Instant) -> u64 {
-        self.next = (self.next + self.period).max(now);
+    /// How long until the next frame is due. A late source owes the frames it is behind on
+    /// and takes them at once: each keeps its id's slot, so partners keep pairing the same
+    /// instants, and a latest-only consumer drops (and counts) what it has no use for.
+    fn wait(&self, now: Instant) -> Duration {
+        self.due().saturating_duration_since(now)
+    }
+
+    /// Take the next frame.
+    fn take(&mut self) -> u64 {
         self.frame += 1;
         self.frame - 1
     }
@@ -205,23 +212,36 @@ impl NodeContext {
     /// A pacer for sources: yields frame ids at `rate_hz` (0 = as fast as consumers take
     /// them) until stopped or the supervisor's frame limit is reached.
     ///
+    /// Frame `n` is due `n` periods after the first slot of the run (slots are whole periods
+    /// since the UNIX epoch; the run starts at the supervisor's clock origin, or at this
+    /// call for a node started by hand). So the graph's sources at one rate acquire frame
+    /// `n` at the same instant, however long each took to start, the way a rig triggers
+    /// its sensors from one clock, and a node pairing them waits for no offset between them.
+    ///
     /// A restarted source resumes its frame ids after the last frame its predecessor sent,
     /// so consumers pair its frames with its partner sources' again. With a lossless
-    /// consumer it goes on from there: back-pressure held its partners back while it was
-    /// down, at about the same frame. With only latest-only consumers nothing held them, so
-    /// it skips the slots that passed while it was down and keeps the ids its partners give
-    /// the same instants.
+    /// consumer it goes on from there, catching up: back-pressure held its partners back
+    /// while it was down, at about the same frame. With only latest-only consumers nothing
+    /// held them, so it skips the slots that passed while it was down and keeps the ids its
+    /// partners give the same instants.
     pub fn pacer(&self, rate_hz: f64) -> Pacer {
         let resume = resume_point(&self.accounting.counters.snapshot());
         let free_running = !self.has_lossless_consumer();
-        Pacer::new(rate_hz, resume, free_running, Instant::now(), now_ns())
+        Pacer::new(
+            rate_hz,
+            resume,
+            free_running,
+            self.clock_origin_ns,
+            Instant::now(),
+            now_ns(),
+        )
     }
 
     /// The first frame id for a source that numbers its own frames (a live capture): 0 on
     /// a first start, else the one after the last frame an earlier incarnation sent, so
     /// frame ids never go backwards or repeat across restarts.
     pub fn first_frame_id(&self) -> u64 {
-        resume_point(&self.accounting.counters.snapshot()).map_or(0, |r| r.next)
+        resume_point(&self.accounting.counters.snapshot()).unwrap_or(0)
     }
 
     /// Whether any consumer of this node's outputs is lossless (back-pressure).
@@ -236,13 +256,11 @@ impl NodeContext {
 
     /// The next source frame from `pacer`, or `None` when the node should stop.
     pub fn next_frame(&self, pacer: &mut Pacer) -> Option<FrameMeta> {
-        if self.frame_limit.is_some_and(|n| pacer.frame >= n) {
+        let wait = pacer.wait(Instant::now());
+        if self.frame_limit.is_some_and(|n| pacer.frame >= n) || !self.sleep(wait) {
             return None;
         }
-        if !self.sleep(pacer.wait(Instant::now())) {
-            return None;
-        }
-        Some(FrameMeta::acquired_now(pacer.take(Instant::now())))
+        Some(FrameMeta::acquired_now(pacer.take()))
     }
 
     /// A clock for replaying records stamped `times` (seconds) at `speed` × the recorded
@@ -255,7 +273,7 @@ impl NodeContext {
         speed: f64,
         looping: bool,
     ) -> ReplayClock {
-        let resume = resume_point(&self.accounting.counters.snapshot()).map(|r| r.next);
+        let resume = resume_point(&self.accounting.counters.snapshot());
         ReplayClock::new(times, period, speed, looping, resume, Instant::now())
     }
 
@@ -284,29 +302,58 @@ mod tests {
     const MS: Duration = Duration::from_millis(1);
 
     #[test]
-    fn a_pacer_keeps_its_rate_and_restarts_its_schedule_after_a_late_frame() {
+    fn a_pacer_keeps_its_rate_on_the_slots_and_a_late_source_catches_up() {
         let t0 = Instant::now();
-        let mut p = Pacer::new(10.0, None, true, t0, 0);
-        assert_eq!(p.wait(t0), Duration::ZERO);
-        assert_eq!(p.take(t0), 0);
-        assert_eq!(p.wait(t0), 100 * MS);
-        assert_eq!(p.wait(t0 + 30 * MS), 70 * MS);
-        assert_eq!(p.take(t0 + 100 * MS), 1);
-        // Taken 250 ms late: the next frame is due at once, the one after a period later,
-        // with no burst to catch up.
-        assert_eq!(p.take(t0 + 450 * MS), 2);
-        assert_eq!(p.wait(t0 + 450 * MS), Duration::ZERO);
-        assert_eq!(p.take(t0 + 450 * MS), 3);
-        assert_eq!(p.wait(t0 + 450 * MS), 100 * MS);
+        // The run's clock origin is 30 ms into a 100 ms slot: frame 0 is due 70 ms after t0.
+        let origin = 5_030_000_000;
+        let mut p = Pacer::new(10.0, None, false, Some(origin), t0, origin);
+        assert_eq!(p.wait(t0), 70 * MS);
+        assert_eq!(p.take(), 0);
+        assert_eq!(p.wait(t0 + 70 * MS), 100 * MS);
+        assert_eq!(p.wait(t0 + 100 * MS), 70 * MS);
+        assert_eq!(p.take(), 1);
+        // At 520 ms frames 2, 3 and 4 (due at 270, 370, 470 ms) are late: each is owed, so
+        // they are due at once, and frame 5 on its slot.
+        for n in 2..5 {
+            assert_eq!(p.wait(t0 + 520 * MS), Duration::ZERO);
+            assert_eq!(p.take(), n);
+        }
+        assert_eq!(p.wait(t0 + 520 * MS), 50 * MS);
+    }
+
+    #[test]
+    fn sources_of_one_run_started_apart_acquire_each_frame_at_the_same_instant() {
+        let t0 = Instant::now();
+        let origin = 7_020_000_000;
+        let a = Pacer::new(10.0, None, false, Some(origin), t0, origin + 5_000_000);
+        let t1 = t0 + 255 * MS;
+        let mut b = Pacer::new(10.0, None, false, Some(origin), t1, origin + 260_000_000);
+        assert_eq!(a.anchor, b.anchor);
+        assert_eq!(
+            a.anchor,
+            t0 + 75 * MS,
+            "the first 100 ms slot of the wall clock"
+        );
+        // b started 180 ms after frame 0 was due: it owes frames 0 and 1 at once, then
+        // keeps a's slots.
+        for n in 0..2 {
+            assert_eq!(b.wait(t1), Duration::ZERO);
+            assert_eq!(b.take(), n);
+        }
+        assert_eq!(b.wait(t1), 20 * MS);
+        assert_eq!(b.due(), a.anchor + 200 * MS);
+        // Without an origin (a node started by hand) the run starts at the first slot from now.
+        let alone = Pacer::new(10.0, None, false, None, t0, 7_000_000_000);
+        assert_eq!(alone.anchor, t0);
     }
 
     #[test]
     fn rate_zero_never_waits_and_a_tiny_rate_is_capped() {
         let t0 = Instant::now();
-        let mut p = Pacer::new(0.0, None, true, t0, 0);
-        p.take(t0);
+        let mut p = Pacer::new(0.0, None, true, None, t0, 0);
+        p.take();
         assert_eq!(p.wait(t0), Duration::ZERO);
-        let slow = Pacer::new(1e-300, None, true, t0, 0);
+        let slow = Pacer::new(1e-300, None, true, None, t0, 0);
         assert_eq!(slow.period, MAX_CLOCK_WAIT);
         assert_eq!(clock_duration(f64::INFINITY), MAX_CLOCK_WAIT);
         assert_eq!(clock_duration(0.25), 250 * MS);
@@ -315,21 +362,41 @@ mod tests {
     #[test]
     fn a_restarted_source_resumes_after_its_last_frame_or_skips_the_slots_it_missed() {
         let t0 = Instant::now();
-        let resume = Some(Resume {
-            next: 40,
-            last_acq_ns: 1_000_000_000,
-        });
-        // Down for 1.5 s at 10 Hz.
-        let now_ns = 2_500_000_000;
-        let held_back = Pacer::new(10.0, resume, false, t0, now_ns);
-        assert_eq!(held_back.frame, 40);
-        let free = Pacer::new(10.0, resume, true, t0, now_ns);
-        assert_eq!(free.frame, 39 + 15);
-        // A restart within the same slot still moves on by one.
-        let soon = Pacer::new(10.0, resume, true, t0, 1_010_000_000);
+        let origin = 1_000_000_000;
+        // Frame 39 was the last sent; the restart comes 5.4 s into the run, in frame 54's slot.
+        let restarted = |free_running| {
+            let p = Pacer::new(
+                10.0,
+                Some(40),
+                free_running,
+                Some(origin),
+                t0,
+                origin + 5_400_000_000,
+            );
+            p.frame
+        };
+        assert_eq!(restarted(false), 40, "held back by a lossless consumer");
+        assert_eq!(restarted(true), 54);
+        // A restart within the slot of the last frame sent still moves on by one.
+        let soon = Pacer::new(
+            10.0,
+            Some(40),
+            true,
+            Some(origin),
+            t0,
+            origin + 3_950_000_000,
+        );
         assert_eq!(soon.frame, 40);
         // As fast as taken, nothing to skip.
-        assert_eq!(Pacer::new(0.0, resume, true, t0, now_ns).frame, 40);
+        let fast = Pacer::new(
+            0.0,
+            Some(40),
+            true,
+            Some(origin),
+            t0,
+            origin + 5_400_000_000,
+        );
+        assert_eq!(fast.frame, 40);
     }
 
     #[test]
@@ -337,17 +404,8 @@ mod tests {
         let counters = Counters::in_memory(1, 2);
         assert_eq!(resume_point(&counters.snapshot()), None);
         counters.set_output(0, OutputCount::NextFrameId, 7);
-        counters.set_output(0, OutputCount::LastAcqNs, 70);
         counters.set_output(1, OutputCount::NextFrameId, 9);
-        counters.set_output(1, OutputCount::LastAcqNs, 90);
-        let r = resume_point(&counters.snapshot());
-        assert_eq!(
-            r,
-            Some(Resume {
-                next: 9,
-                last_acq_ns: 90
-            })
-        );
+        assert_eq!(resume_point(&counters.snapshot()), Some(9));
     }
 
     fn all(clock: &mut ReplayClock, limit: Option<u64>, max: usize) -> Vec<Due> {

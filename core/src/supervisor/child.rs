@@ -70,6 +70,7 @@ impl Supervisor<'_> {
             .env(node::env::NODE, &p.id)
             .env(node::env::EPOCH, p.epoch.to_string())
             .env(node::env::COUNTERS, &p.counters)
+            .env(node::env::CLOCK_ORIGIN, self.clock_origin_ns.to_string())
             .env(node::env::SUPERVISED, "1");
         if let Some(h) = self.graph.host() {
             cmd.env(node::env::HOST, h);

@@ -121,6 +121,7 @@ pub fn run(graph: &Graph, opts: &RunOptions) -> Result<(Outcome, Summary)> {
         procs,
         iox,
         started,
+        clock_origin_ns: crate::tensor::now_ns(),
     };
     for i in 0..sup.procs.len() {
         sup.spawn(i)?;
@@ -141,6 +142,9 @@ struct Supervisor<'a> {
     procs: Vec<Proc>,
     iox: iceoryx2::node::Node<Ipc>,
     started: Instant,
+    /// The wall clock at the start, which the sources' frame slots count from, restarts
+    /// included ([`crate::node::env::CLOCK_ORIGIN`]).
+    clock_origin_ns: u64,
 }
 
 const TICK: Duration = Duration::from_millis(20);
