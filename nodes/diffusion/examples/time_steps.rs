@@ -10,9 +10,10 @@
 //! target/release/examples/time_steps [models/grade-sim] [runs] [samples]
 //! ```
 //!
-//! `samples` (default 1): draws per frame, batched through one U-Net call per step.
+//! `samples` (default 1): draws per frame; above 1, each configuration runs them both through
+//! one batched U-Net call per step and one call each (tract's default, `UnetCalls`).
 
-use gradeflow_diffusion::{DepthDiffusion, ModelFiles, Timing};
+use gradeflow_diffusion::{CheckedModels, DepthDiffusion, ModelFiles, Timing, UnetCalls};
 use gradeflow_onnx::Backend;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -37,38 +38,51 @@ fn main() {
     let root = PathBuf::from(args.next().unwrap_or("models/grade-sim".into()));
     let runs: usize = args.next().map_or(100, |s| s.parse().expect("runs"));
     let samples: usize = args.next().map_or(1, |s| s.parse().expect("samples"));
-    let load = |steps: usize, files: ModelFiles| {
-        DepthDiffusion::load(&files, steps, samples, &Backend::Tract)
+    let calls: &[UnetCalls] = match samples {
+        1 => &[UnetCalls::PerSample],
+        _ => &[UnetCalls::PerSample, UnetCalls::Batched],
+    };
+    let load = |steps: usize, files: ModelFiles, calls: UnetCalls| -> DepthDiffusion {
+        CheckedModels::read(&files, steps, samples, calls)
+            .and_then(|m| m.into_runnable(&Backend::Tract))
             .unwrap_or_else(|e| panic!("{e}"))
     };
-    let mut configs = vec![Config {
-        label: format!("{TEACHER_STEPS} steps, unet.onnx (teacher)"),
-        diffusion: load(TEACHER_STEPS, ModelFiles::in_dir(&root)),
-        timings: Vec::new(),
-    }];
-    for steps in [4, 2, 1] {
-        let student = ModelFiles::in_dir(&root).for_steps(steps);
-        if student.unet.file_name() != Some("unet.onnx".as_ref()) {
+    let mut configs = vec![];
+    for &call in calls {
+        let how = match (samples, call) {
+            (1, _) => "",
+            (_, UnetCalls::PerSample) => ", one call each",
+            (_, UnetCalls::Batched) => ", batched",
+        };
+        configs.push(Config {
+            label: format!("{TEACHER_STEPS} steps, unet.onnx (teacher){how}"),
+            diffusion: load(TEACHER_STEPS, ModelFiles::in_dir(&root), call),
+            timings: Vec::new(),
+        });
+        for steps in [4, 2, 1] {
+            let student = ModelFiles::in_dir(&root).for_steps(steps);
+            if student.unet.file_name() != Some("unet.onnx".as_ref()) {
+                configs.push(Config {
+                    label: format!(
+                        "{steps} step(s), {} (distilled){how}",
+                        student.unet.file_name().unwrap().display()
+                    ),
+                    diffusion: load(steps, student, call),
+                    timings: Vec::new(),
+                });
+            }
             configs.push(Config {
-                label: format!(
-                    "{steps} step(s), {} (distilled)",
-                    student.unet.file_name().unwrap().display()
-                ),
-                diffusion: load(steps, student),
+                label: format!("{steps} step(s), unet.onnx (undistilled){how}"),
+                diffusion: load(steps, ModelFiles::in_dir(&root), call),
                 timings: Vec::new(),
             });
         }
-        configs.push(Config {
-            label: format!("{steps} step(s), unet.onnx (undistilled)"),
-            diffusion: load(steps, ModelFiles::in_dir(&root)),
-            timings: Vec::new(),
-        });
     }
     if samples == 1 {
         // 0 steps decode z_c as it is: one draw, there is nothing to sample.
         configs.push(Config {
             label: "0 steps (autoencoder only)".into(),
-            diffusion: load(0, ModelFiles::in_dir(&root)),
+            diffusion: load(0, ModelFiles::in_dir(&root), UnetCalls::PerSample),
             timings: Vec::new(),
         });
     }

@@ -2,9 +2,10 @@
 //! latent z_c; from seeded Gaussian noise, a U-Net sees [z_t, z_c] (8 channels) and the
 //! timestep at every DDIM step, with the RGB guidance residuals added to its mid and
 //! decoder blocks; the final latent is decoded to metric depth. K samples of a frame (each
-//! from its own noise) run through one U-Net call per step, batched, and their per-pixel
-//! spread is the node's uncertainty ([`spread`]); with Stage 1 and the CFAR detections it
-//! gives the pixels to trust ([`consistency`]).
+//! from its own noise) run through one batched U-Net call per step, or one call each where
+//! the backend batches poorly ([`UnetCalls`]), and their per-pixel spread is the node's
+//! uncertainty ([`spread`]); with Stage 1 and the CFAR detections it gives the pixels to
+//! trust ([`consistency`]).
 //!
 //! The models and their tensors are specified in `docs/models.md`. The node that runs them
 //! is the [`node`] module ([`contract`], [`validate`], [`run`]); `main` only hands those to
@@ -144,18 +145,42 @@ pub struct Timing {
     pub decode: Duration,
 }
 
+/// How a frame's K samples go through the U-Net at each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UnetCalls {
+    /// One call on a batch of K.
+    Batched,
+    /// One call per sample, on a batch of 1.
+    PerSample,
+}
+
+impl UnetCalls {
+    /// The cheaper way on `backend`: one call per sample on tract, whose batched
+    /// convolutions cost about twice as much per sample as its single-image ones (its
+    /// lazy im2col serves batch 1 only; docs/distillation.md), one batched call on
+    /// onnxruntime.
+    pub fn suited_to(backend: &Backend) -> UnetCalls {
+        match backend {
+            Backend::Tract => UnetCalls::PerSample,
+            Backend::OnnxRuntime(_) => UnetCalls::Batched,
+        }
+    }
+}
+
 /// The diffusion node's models with what was read from them: `M` is [`ModelFile`] once the
 /// files are read and checked ([`CheckedModels::read`], what `gradeflow check` asks), and
 /// [`Model`] once they are optimised to run ([`DepthDiffusion`]).
 pub struct Diffusion<M> {
     encoder: M,
     decoder: M,
-    /// The U-Net (typed at batch `samples`) and its sampler; `None` for 0 steps, which
+    /// The U-Net (typed at batch `per_call`) and its sampler; `None` for 0 steps, which
     /// decodes z_c as it is (D(E(radar_depth)), the `decoded_radar` control that isolates the
     /// autoencoder).
     denoiser: Option<(M, Ddim)>,
     /// Samples drawn per frame, each from its own noise.
     samples: usize,
+    /// Samples per U-Net call: `samples` or 1 ([`UnetCalls`]).
+    per_call: usize,
     normalization: DepthNormalization,
     depth: [usize; 2],
     latent_len: usize,
@@ -175,10 +200,15 @@ pub type DepthDiffusion = Diffusion<Model>;
 impl CheckedModels {
     /// Read the files and check the models against each other and the contract, without
     /// optimising them. `steps = 0` reads only the autoencoder: the U-Net and the scheduler
-    /// are not needed to decode z_c. `samples` > 1 needs a U-Net exported with a symbolic
-    /// batch on `sample`, `timestep` and `model_output` (guidance stays batch 1 and
-    /// broadcasts), so the K draws run in one call per step.
-    pub fn read(files: &ModelFiles, steps: usize, samples: usize) -> Result<Self, DiffusionError> {
+    /// are not needed to decode z_c. `samples` > 1 run in one call per step (`calls`
+    /// [`UnetCalls::Batched`]) need a U-Net exported with a symbolic batch on `sample`,
+    /// `timestep` and `model_output` (guidance stays batch 1 and broadcasts).
+    pub fn read(
+        files: &ModelFiles,
+        steps: usize,
+        samples: usize,
+        calls: UnetCalls,
+    ) -> Result<Self, DiffusionError> {
         if samples == 0 || (steps == 0 && samples > 1) {
             return Err(DiffusionError::Samples(format!(
                 "{samples} samples with {steps} steps: draw at least 1, and 0 steps draw no \
@@ -202,6 +232,10 @@ impl CheckedModels {
             decoder,
             denoiser: None,
             samples,
+            per_call: match calls {
+                UnetCalls::Batched => samples,
+                UnetCalls::PerSample => 1,
+            },
             normalization,
             depth,
             latent_len: latent.len(),
@@ -214,21 +248,22 @@ impl CheckedModels {
             return Ok(models);
         }
         let ddim = Ddim::new(SchedulerConfig::from_file(&files.scheduler_config)?, steps)?;
-        let unet = ModelFile::read_at_batch(&files.unet, samples)?;
+        let batch = models.per_call;
+        let unet = ModelFile::read_at_batch(&files.unet, batch)?;
         let (c, h, w) = (latent.shape[1], latent.shape[2], latent.shape[3]);
-        let batch_hint = |e: OnnxError| match samples {
+        let batch_hint = |e: OnnxError| match batch {
             1 => e,
             _ => unet.error(format!(
-                "{}; {samples} samples in one call need its batch axis symbolic \
+                "{}; {batch} samples in one call need its batch axis symbolic \
                  (tools/train/export.py BATCHED)",
                 e.message
             )),
         };
-        unet.expect_input("sample", &[Some(samples), Some(2 * c), Some(h), Some(w)])
+        unet.expect_input("sample", &[Some(batch), Some(2 * c), Some(h), Some(w)])
             .map_err(batch_hint)?;
-        unet.expect_input("timestep", &[Some(samples)])
+        unet.expect_input("timestep", &[Some(batch)])
             .map_err(batch_hint)?;
-        unet.expect_output("model_output", &[Some(samples), Some(c), Some(h), Some(w)])
+        unet.expect_output("model_output", &[Some(batch), Some(c), Some(h), Some(w)])
             .map_err(batch_hint)?;
         let index = |name: &str| unet.inputs().iter().position(|s| s.name == name).unwrap();
         let mut guidance = Vec::new();
@@ -272,6 +307,7 @@ impl CheckedModels {
                 None => None,
             },
             samples: self.samples,
+            per_call: self.per_call,
             normalization: self.normalization,
             depth: self.depth,
             latent_len: self.latent_len,
@@ -315,14 +351,15 @@ impl<M> Diffusion<M> {
 
 impl DepthDiffusion {
     /// Read the models, check them against each other and the contract, and make them
-    /// runnable on `backend`.
+    /// runnable on `backend`, calling the U-Net as suits it ([`UnetCalls::suited_to`]).
     pub fn load(
         files: &ModelFiles,
         steps: usize,
         samples: usize,
         backend: &Backend,
     ) -> Result<Self, DiffusionError> {
-        CheckedModels::read(files, steps, samples)?.into_runnable(backend)
+        CheckedModels::read(files, steps, samples, UnetCalls::suited_to(backend))?
+            .into_runnable(backend)
     }
 
     /// Refine `radar_depth` (metres, `[H, W]`) into `out`: the [`samples`](Self::samples)
@@ -400,23 +437,26 @@ impl DepthDiffusion {
         for pair in sample.chunks_exact_mut(2 * l) {
             pair[l..].copy_from_slice(&cond);
         }
+        let b = self.per_call;
         for &t in ddim.timesteps() {
             for (pair, z_t) in sample.chunks_exact_mut(2 * l).zip(latents.chunks_exact(l)) {
                 pair[..l].copy_from_slice(z_t);
             }
-            let timestep = vec![t as f32; k];
-            let mut feed: Vec<&[f32]> = vec![&[]; unet.inputs().len()];
-            feed[self.sample_index] = &sample;
-            feed[self.timestep_index] = &timestep;
-            for ((i, _), part) in self.guidance.iter().zip(&parts) {
-                feed[*i] = part;
-            }
-            let model_output = unet.run(&feed)?.swap_remove(0);
-            for (v, z_t) in model_output
-                .chunks_exact(l)
-                .zip(latents.chunks_exact_mut(l))
+            let timestep = vec![t as f32; b];
+            for (call, z_ts) in sample
+                .chunks_exact(2 * l * b)
+                .zip(latents.chunks_exact_mut(l * b))
             {
-                ddim.step(v, t, z_t);
+                let mut feed: Vec<&[f32]> = vec![&[]; unet.inputs().len()];
+                feed[self.sample_index] = call;
+                feed[self.timestep_index] = &timestep;
+                for ((i, _), part) in self.guidance.iter().zip(&parts) {
+                    feed[*i] = part;
+                }
+                let model_output = unet.run(&feed)?.swap_remove(0);
+                for (v, z_t) in model_output.chunks_exact(l).zip(z_ts.chunks_exact_mut(l)) {
+                    ddim.step(v, t, z_t);
+                }
             }
         }
         timing.denoise = start.elapsed();

@@ -9,7 +9,7 @@
 use crate::consistency::{VALID, ValidityRule};
 use crate::scheduler::SchedulerError;
 use crate::spread::{confidence, summarize};
-use crate::{CheckedModels, DiffusionError, ModelFiles};
+use crate::{CheckedModels, DiffusionError, ModelFiles, UnetCalls};
 use gradeflow_core::prelude::*;
 use gradeflow_onnx::{Backend, BackendParams};
 use std::path::PathBuf;
@@ -34,10 +34,14 @@ pub struct DiffusionParams {
     /// noise seed; each frame draws from (seed, frame id), each of its samples from (that, k)
     #[param(min = 0.0, default = 0)]
     pub seed: u64,
-    /// samples per frame, batched through one U-Net call per step; `depth` is their
-    /// per-pixel median. Unset: 4 when `uncertainty` or `confidence` is declared, else 1
+    /// samples per frame; `depth` is their per-pixel median. Unset: 4 when `uncertainty` or
+    /// `confidence` is declared, else 1
     #[param(min = 1.0)]
     pub samples: Option<usize>,
+    /// the samples through one batched U-Net call per step (true) or one call each (false).
+    /// Unset: one call each on tract, whose batched convolutions cost twice as much per
+    /// sample, one batched call on onnxruntime. Outputs agree to float rounding either way
+    pub batched: Option<bool>,
     /// the samples' standard deviation (metres) at which `confidence` = exp(−σ / scale) is 1/e
     #[param(above = 0.0, default = 0.25)]
     pub confidence_scale_m: f32,
@@ -129,12 +133,19 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
         distilled,
         seed,
         samples,
+        batched,
         confidence_scale_m,
         max_uncertainty_m,
         stage1_tolerance,
         cfar_margin_m,
         runtime,
     } = entry.params()?;
+    let backend = runtime.resolve()?;
+    let calls = match batched {
+        Some(true) => UnetCalls::Batched,
+        Some(false) => UnetCalls::PerSample,
+        None => UnetCalls::suited_to(&backend),
+    };
     let spread = SPREAD_OUTPUTS
         .iter()
         .find(|o| entry.spec().outputs.contains_key(**o));
@@ -151,7 +162,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
     } else {
         files
     };
-    let models = CheckedModels::read(&files, steps, samples).map_err(|e| match e {
+    let models = CheckedModels::read(&files, steps, samples, calls).map_err(|e| match e {
         DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
             Refusal::param("steps", e.to_string())
         }
@@ -184,7 +195,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
             stage1_tolerance,
             cfar_margin_m,
         },
-        backend: runtime.resolve()?,
+        backend,
     })
 }
 

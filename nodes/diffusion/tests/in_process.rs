@@ -11,14 +11,14 @@ use gradeflow_core::prelude::*;
 use gradeflow_core::testing::{NodeTest, fixed};
 use gradeflow_diffusion::node::frame_seed;
 use gradeflow_diffusion::{
-    CheckedModels, DepthDiffusion, DepthNormalization, ModelFiles, contract,
+    CheckedModels, DepthDiffusion, DepthNormalization, ModelFiles, UnetCalls, contract,
 };
 use gradeflow_onnx::Backend;
 use gradeflow_onnx::parity::read_npy;
 
 /// The packed guidance the shipped U-Net takes (what `rgb_guidance` publishes).
 fn guidance_len() -> u64 {
-    CheckedModels::read(&ModelFiles::in_dir(&models()), 1, 1)
+    CheckedModels::read(&ModelFiles::in_dir(&models()), 1, 1, UnetCalls::Batched)
         .unwrap()
         .guidance_len() as u64
 }

@@ -1,7 +1,7 @@
-//! K samples per frame on the shipped models: batched through one U-Net call per step, each
-//! is the single-sample refinement with its own seed; the node publishes their median, their
-//! spread and a confidence; what cannot be drawn is refused before the first frame, naming
-//! the param or the model.
+//! K samples per frame on the shipped models: batched through one U-Net call per step or
+//! run one call each, each is the single-sample refinement with its own seed; the node
+//! publishes their median, their spread and a confidence; what cannot be drawn is refused
+//! before the first frame, naming the param or the model.
 
 mod common;
 
@@ -11,7 +11,9 @@ use gradeflow_core::testing::{NodeTest, fixed};
 use gradeflow_diffusion::consistency::{VALID, ValidityRule};
 use gradeflow_diffusion::node::frame_seed;
 use gradeflow_diffusion::spread::{confidence, summarize};
-use gradeflow_diffusion::{DepthDiffusion, ModelFiles, contract, sample_seed};
+use gradeflow_diffusion::{
+    CheckedModels, DepthDiffusion, ModelFiles, UnetCalls, contract, sample_seed,
+};
 use gradeflow_onnx::Backend;
 use prost::Message;
 use tract_onnx::pb::ModelProto;
@@ -42,6 +44,19 @@ fn load(steps: usize, samples: usize) -> DepthDiffusion {
     .unwrap()
 }
 
+/// The same with the U-Net called as `calls` says.
+fn load_calling(steps: usize, samples: usize, calls: UnetCalls) -> DepthDiffusion {
+    CheckedModels::read(
+        &ModelFiles::in_dir(&models()).for_steps(steps),
+        steps,
+        samples,
+        calls,
+    )
+    .unwrap()
+    .into_runnable(&Backend::Tract)
+    .unwrap()
+}
+
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     a.iter()
         .zip(b)
@@ -53,7 +68,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 fn batched_samples_are_single_sample_refinements_each_with_its_own_seed() {
     let radar = radar_depth();
     let seed = frame_seed(3, 17);
-    let mut four = load(8, 4);
+    let mut four = load_calling(8, 4, UnetCalls::Batched);
     let mut batched = vec![0.0; 4 * H * W];
     four.refine(&radar, None, seed, &mut batched).unwrap();
     let mut again = vec![0.0; 4 * H * W];
@@ -81,6 +96,34 @@ fn batched_samples_are_single_sample_refinements_each_with_its_own_seed() {
         sample_seed(seed, 0),
         seed,
         "sample 0 is the single-sample draw"
+    );
+}
+
+#[test]
+fn samples_called_one_by_one_are_their_single_sample_refinements_exactly() {
+    let radar = radar_depth();
+    let seed = frame_seed(3, 17);
+    let mut by_one = vec![0.0; 4 * H * W];
+    load_calling(8, 4, UnetCalls::PerSample)
+        .refine(&radar, None, seed, &mut by_one)
+        .unwrap();
+    let mut one = load(8, 1);
+    let mut single = vec![0.0; H * W];
+    for (k, sample) in by_one.chunks_exact(H * W).enumerate() {
+        one.refine(&radar, None, sample_seed(seed, k), &mut single)
+            .unwrap();
+        assert_eq!(sample, &single[..], "sample {k}");
+    }
+    let mut batched = vec![0.0; 4 * H * W];
+    load_calling(8, 4, UnetCalls::Batched)
+        .refine(&radar, None, seed, &mut batched)
+        .unwrap();
+    let diff = max_abs_diff(&by_one, &batched);
+    assert!(diff < 1e-3, "one call each and batched differ by {diff} m");
+    assert_eq!(
+        UnetCalls::suited_to(&Backend::Tract),
+        UnetCalls::PerSample,
+        "tract's batched convolutions cost more per sample"
     );
 }
 
@@ -230,16 +273,21 @@ fn a_spread_of_one_sample_zero_steps_with_samples_and_a_fixed_batch_unet_are_ref
     }
     assert!(fixed_any, "the shipped U-Net has a symbolic batch");
     std::fs::write(&unet, model.encode_to_vec()).unwrap();
-    let fixed_batch = refused(node().param("models", dir.path().to_str().unwrap()));
+    let fixed_batch = refused(
+        node()
+            .param("models", dir.path().to_str().unwrap())
+            .param("batched", true),
+    );
     assert!(
         fixed_batch.contains("param \"models\"")
             && fixed_batch.contains(&unet_name)
             && fixed_batch.contains("batch axis symbolic"),
         "{fixed_batch}"
     );
-    // One sample still runs on it.
+    // One sample still runs on it, and so do four called one by one, tract's default.
     let files = ModelFiles::in_dir(dir.path()).for_steps(2);
     assert!(DepthDiffusion::load(&files, 2, 1, &Backend::Tract).is_ok());
+    assert!(DepthDiffusion::load(&files, 2, 4, &Backend::Tract).is_ok());
 }
 
 /// A directory's distilled student (`unet_<N>step.onnx`) serves its own step count; every
