@@ -50,7 +50,16 @@ CLASSES = {"radar_depth": M.RadarDepth, "vae_encoder": M.VaeEncoder, "vae_decode
            "unet": M.UNet, "rgb_guidance": M.RgbGuidance, "rgb_depth": M.RgbDepth, "refiner": M.Refiner}
 
 
+# The autoencoder distilled from the frozen one (train_distill_autoencoder.py): its structure
+# with the 32x64 level's Block dropped, the same latent space at less compute (issue 17).
+FAST_AUTOENCODER = {"vae_encoder_fast": ("vae_encoder", dict(blocks=(0, 0, 0, 1))),
+                    "vae_decoder_fast": ("vae_decoder", dict(blocks=(0, 0, 0, 1)))}
+
+
 def build_one(name, version="v4", **override):
+    if name in FAST_AUTOENCODER:
+        base, fast = FAST_AUTOENCODER[name]
+        return build_one(base, version, **dict(fast, **override))
     kw = dict(VERSIONS[version][name], **override)
     if name == "unet" and UNET_X0_RESIDUAL:
         kw["alphas_cumprod"] = _acp()

@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import models as M  # noqa: E402
 import tract_ops  # noqa: E402
 import common as C  # noqa: E402
-from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, VERSIONS, build, build_one  # noqa: E402
+from config import SCHEDULER_CONFIG, DEPTH_NORMALIZATION, FAST_AUTOENCODER, VERSIONS, build, build_one  # noqa: E402
 
 OPSET = 17
 # Models exported with a symbolic batch axis: {name: {tensor: axis}}.
@@ -40,8 +40,11 @@ STUDENT = re.compile(r"unet_\d+step")
 
 
 def contract_of(name):
-    """The shipped model whose contract the file `name` honours (a student's is the U-Net's)."""
-    return "unet" if STUDENT.fullmatch(name) else name
+    """The shipped model whose contract the file `name` honours (a student's is the U-Net's, the
+    distilled autoencoder's the autoencoder's)."""
+    if STUDENT.fullmatch(name):
+        return "unet"
+    return FAST_AUTOENCODER.get(name, (name,))[0]
 
 
 def io_spec(name, net):
@@ -169,7 +172,8 @@ def main():
     ap.add_argument("--ckpt", default="/work/ckpt")
     ap.add_argument("--out", default="models/grade-sim")
     ap.add_argument("--random", action="store_true", help="export untrained (random-init) weights")
-    ap.add_argument("--only", nargs="*", help="these models (or students unet_<N>step) only")
+    ap.add_argument("--only", nargs="*", help="these models (or students unet_<N>step, the distilled "
+                    "autoencoder vae_encoder_fast vae_decoder_fast) only")
     ap.add_argument("--version", default="v4", choices=sorted(VERSIONS), help="the structure of config.py")
     a = ap.parse_args()
     torch.manual_seed(0)
@@ -179,9 +183,10 @@ def main():
     nets = build(a.version)
     for name in a.only or []:
         if contract_of(name) not in nets:
-            raise SystemExit(f"--only {name}: not a model of {a.version} nor a student unet_<N>step")
+            raise SystemExit(f"--only {name}: not a model of {a.version}, a student unet_<N>step nor the "
+                             "distilled autoencoder")
         if name not in nets:
-            nets[name] = build_one(contract_of(name), a.version)
+            nets[name] = build_one(name if name in FAST_AUTOENCODER else contract_of(name), a.version)
     selected = {n: net for n, net in nets.items() if not a.only or n in a.only}
     if a.random:
         # Untrained export: zero-initialised guidance convs would make the parity outputs all
