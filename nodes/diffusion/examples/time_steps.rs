@@ -1,9 +1,10 @@
 //! What one refinement costs at each step count, in one process on one thread (tract): the
 //! 8-step teacher, each distilled student (`unet_<N>step.onnx`) and the teacher undistilled at
-//! the student's steps, and (one sample) 0 steps, the autoencoder alone. Configurations alternate in
-//! rounds, so a change in the machine's load touches all alike. Prints a Markdown table of
-//! median milliseconds per part (encode, DDIM steps, decode) and each total's ratio to the
-//! teacher's.
+//! the student's steps, the teacher and the 1-step student on the distilled autoencoder
+//! (`vae_*_fast.onnx`, where the directory has it), and (one sample) 0 steps, the autoencoder
+//! alone. Configurations alternate in rounds, so a change in the machine's load touches all
+//! alike. Prints a Markdown table of median milliseconds per part (encode, DDIM steps,
+//! decode) and each total's ratio to the teacher's.
 //!
 //! ```text
 //! cargo build --release --workspace --example time_steps
@@ -47,6 +48,7 @@ fn main() {
             .and_then(|m| m.into_runnable(&Backend::Tract))
             .unwrap_or_else(|e| panic!("{e}"))
     };
+    let fast = ModelFiles::in_dir(&root).with_fast_autoencoder();
     let mut configs = vec![];
     for &call in calls {
         let how = match (samples, call) {
@@ -77,6 +79,21 @@ fn main() {
                 timings: Vec::new(),
             });
         }
+        if fast.vae_encoder.is_file() {
+            for steps in [TEACHER_STEPS, 1] {
+                let files = ModelFiles::in_dir(&root)
+                    .for_steps(steps)
+                    .with_fast_autoencoder();
+                configs.push(Config {
+                    label: format!(
+                        "{steps} step(s), {}, fast autoencoder{how}",
+                        files.unet.file_name().unwrap().display()
+                    ),
+                    diffusion: load(steps, files, call),
+                    timings: Vec::new(),
+                });
+            }
+        }
     }
     if samples == 1 {
         // 0 steps decode z_c as it is: one draw, there is nothing to sample.
@@ -85,6 +102,13 @@ fn main() {
             diffusion: load(0, ModelFiles::in_dir(&root), UnetCalls::PerSample),
             timings: Vec::new(),
         });
+        if fast.vae_encoder.is_file() {
+            configs.push(Config {
+                label: "0 steps (fast autoencoder only)".into(),
+                diffusion: load(0, fast.clone(), UnetCalls::PerSample),
+                timings: Vec::new(),
+            });
+        }
     }
     let [h, w] = configs[0].diffusion.depth_shape();
     // A wall receding from 1 m to 9 m: the cost does not depend on the content.

@@ -122,6 +122,17 @@ impl ModelFiles {
         }
     }
 
+    /// The same files with the autoencoder distilled from the frozen one,
+    /// `vae_encoder_fast.onnx` and `vae_decoder_fast.onnx`
+    /// (`tools/train/train_distill_autoencoder.py`): its latent space at less than half the
+    /// cost, which the U-Net and its students run on unchanged. There is no falling back to
+    /// the frozen files: a directory without them is refused when they are read.
+    pub fn with_fast_autoencoder(mut self) -> Self {
+        self.vae_encoder = self.vae_encoder.with_file_name("vae_encoder_fast.onnx");
+        self.vae_decoder = self.vae_decoder.with_file_name("vae_decoder_fast.onnx");
+        self
+    }
+
     /// The same files with the U-Net distilled for `steps` DDIM steps,
     /// `unet_<steps>step.onnx`, where the directory has one (`tools/train/train_distill.py`);
     /// the U-Net the scheduler was trained with, `unet.onnx`, otherwise.

@@ -31,6 +31,11 @@ pub struct DiffusionParams {
     /// `unet.onnx` at `steps`, the undistilled control a student must beat
     #[param(default = true)]
     pub distilled: bool,
+    /// encode and decode with the autoencoder distilled from the frozen one
+    /// (`vae_encoder_fast.onnx`, `vae_decoder_fast.onnx`): the same latent space at less than
+    /// half the cost; off: the frozen autoencoder Stage 2 was trained on
+    #[param(default = false)]
+    pub fast_autoencoder: bool,
     /// noise seed; each frame draws from (seed, frame id), each of its samples from (that, k)
     #[param(min = 0.0, default = 0)]
     pub seed: u64,
@@ -116,6 +121,8 @@ pub struct Validated {
     models: CheckedModels,
     /// the U-Net file that serves `steps` (a distilled student's, where the directory has one)
     unet: std::path::PathBuf,
+    /// the encoder file (the frozen autoencoder's, or with `fast_autoencoder` the distilled one's)
+    encoder: std::path::PathBuf,
     steps: usize,
     seed: u64,
     confidence_scale_m: f32,
@@ -131,6 +138,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
         models: dir,
         steps,
         distilled,
+        fast_autoencoder,
         seed,
         samples,
         batched,
@@ -162,6 +170,24 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
     } else {
         files
     };
+    let files = if fast_autoencoder {
+        let fast = files.with_fast_autoencoder();
+        if let Some(missing) = [&fast.vae_encoder, &fast.vae_decoder]
+            .into_iter()
+            .find(|f| !f.is_file())
+        {
+            return Err(Refusal::param(
+                "fast_autoencoder",
+                format!(
+                    "{} does not exist: distil it with tools/train/run_fast_autoencoder.sh, or turn fast_autoencoder off",
+                    missing.display()
+                ),
+            ));
+        }
+        fast
+    } else {
+        files
+    };
     let models = CheckedModels::read(&files, steps, samples, calls).map_err(|e| match e {
         DiffusionError::Scheduler(SchedulerError::Steps { .. }) => {
             Refusal::param("steps", e.to_string())
@@ -187,6 +213,7 @@ pub fn validate(entry: &NodeEntry) -> Result<Validated, Refusal> {
     Ok(Validated {
         models,
         unet: files.unet,
+        encoder: files.vae_encoder,
         steps,
         seed,
         confidence_scale_m,
@@ -212,6 +239,7 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
     let Validated {
         models,
         unet,
+        encoder,
         steps,
         seed,
         confidence_scale_m,
@@ -225,10 +253,11 @@ pub fn run(ctx: &mut NodeContext, validated: Validated) -> Result<()> {
     let guided = ctx.upstream("guidance").is_some();
     let k = diffusion.samples();
     tracing::info!(
-        "{} DDIM steps at timesteps {:?} (0: D(E(radar_depth)), no U-Net) by {}; {} sample(s) per frame; {}",
+        "{} DDIM steps at timesteps {:?} (0: D(E(radar_depth)), no U-Net) by {}, autoencoder {}; {} sample(s) per frame; {}",
         steps,
         diffusion.timesteps(),
         unet.display(),
+        encoder.display(),
         k,
         if guided { "RGB-guided" } else { "radar only" }
     );

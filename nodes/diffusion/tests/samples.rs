@@ -315,3 +315,29 @@ fn a_distilled_student_serves_its_step_count() {
         "{undistilled}"
     );
 }
+
+/// `fast_autoencoder` serves the autoencoder distilled from the frozen one
+/// (`vae_*_fast.onnx`), here shown by making the frozen files unreadable; without the
+/// distilled files the param is refused, naming the missing one.
+#[test]
+fn fast_autoencoder_serves_the_distilled_autoencoder() {
+    let dir = copy_of_models();
+    for frozen in ["vae_encoder.onnx", "vae_decoder.onnx"] {
+        std::fs::write(dir.path().join(frozen), b"not an ONNX file").unwrap();
+    }
+    let models = dir.path().to_str().unwrap();
+    let fast = || {
+        node()
+            .param("models", models)
+            .param("fast_autoencoder", true)
+    };
+    assert!(start(fast().end("radar_depth")).is_ok());
+    let frozen = refused(node().param("models", models));
+    assert!(frozen.contains("vae_encoder.onnx"), "{frozen}");
+    std::fs::remove_file(dir.path().join("vae_decoder_fast.onnx")).unwrap();
+    let missing = refused(fast());
+    assert!(
+        missing.contains("param \"fast_autoencoder\"") && missing.contains("vae_decoder_fast.onnx"),
+        "{missing}"
+    );
+}

@@ -1,4 +1,4 @@
-//! Both backends against PyTorch on every shipped model, distilled students included: the
+//! Both backends against PyTorch on every shipped model, the distilled ones included: the
 //! export's fixed inputs through tract and through onnxruntime must each reproduce PyTorch's
 //! outputs to 1e-4 of their largest magnitude, and agree with each other to the same.
 //! onnxruntime is the library core/python/install.sh puts in .venv; without it these tests
@@ -23,22 +23,27 @@ fn models() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/grade-sim")
 }
 
-/// [`MODELS`] and the distilled students shipped beside them (`unet_<N>step.onnx`).
+/// [`MODELS`] and the distilled models shipped beside them: the students
+/// (`unet_<N>step.onnx`) and the distilled autoencoder (`vae_*_fast.onnx`).
 fn shipped() -> Vec<String> {
-    let mut students: Vec<String> = std::fs::read_dir(models())
+    let mut distilled: Vec<String> = std::fs::read_dir(models())
         .unwrap()
         .filter_map(|f| {
             let name = f.unwrap().file_name().into_string().ok()?;
             let stem = name.strip_suffix(".onnx")?;
-            let steps = stem.strip_prefix("unet_")?.strip_suffix("step")?;
-            steps.parse::<usize>().is_ok().then(|| stem.to_string())
+            let student = stem
+                .strip_prefix("unet_")
+                .and_then(|s| s.strip_suffix("step"))
+                .is_some_and(|steps| steps.parse::<usize>().is_ok());
+            let fast_autoencoder = stem.starts_with("vae_") && stem.ends_with("_fast");
+            (student || fast_autoencoder).then(|| stem.to_string())
         })
         .collect();
-    students.sort();
+    distilled.sort();
     MODELS
         .iter()
         .map(|m| m.to_string())
-        .chain(students)
+        .chain(distilled)
         .collect()
 }
 
