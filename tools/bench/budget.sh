@@ -10,6 +10,8 @@
 #                                                  and publishes their spread, `uncertainty`)
 #   STEPS=1 tools/bench/budget.sh ...             (the diffusion node takes 1 DDIM step; with
 #   DISTILLED=false                                 the teacher undistilled, not the student)
+#   FAST_AUTOENCODER=true tools/bench/budget.sh   (the diffusion node on the distilled
+#                                                  autoencoder, vae_*_fast.onnx)
 #
 # Per node: CPU per source frame (a node that handles only some frames, like metrics with
 # score_every, counts at its share), rate, latency and drops, from the run summaries
@@ -27,10 +29,10 @@ trap '[ -n "$hog" ] && kill $hog 2>/dev/null; rm -rf "$tmp"' EXIT
 # A renamed copy, so a graph.toml already running on this host does not refuse it.
 sed -e "s|name = \"default\"|name = \"budget-$$\"|" -e "s|\"models/|\"$root/models/|" \
     "${GRAPH:-graph.toml}" > "$tmp/graph.toml"
-if [ -n "${SAMPLES:-}${STEPS:-}${DISTILLED:-}" ]; then
-    python3 - "$tmp/graph.toml" "${SAMPLES:-}" "${STEPS:-}" "${DISTILLED:-}" <<'PY'
+if [ -n "${SAMPLES:-}${STEPS:-}${DISTILLED:-}${FAST_AUTOENCODER:-}" ]; then
+    python3 - "$tmp/graph.toml" "${SAMPLES:-}" "${STEPS:-}" "${DISTILLED:-}" "${FAST_AUTOENCODER:-}" <<'PY'
 import re, sys
-path, k, steps, distilled = sys.argv[1:5]
+path, k, steps, distilled, fast = sys.argv[1:6]
 g = open(path).read()
 node = re.search(r'\[\[node\]\]\nid = "diffusion"\n.*?(?=\n\[\[node\]\]|\Z)', g, re.S)
 if not node or "params = { " not in node.group(0):
@@ -42,6 +44,8 @@ if steps:
         body = body.replace("params = { ", f"params = {{ steps = {int(steps)}, ", 1)
 if distilled:
     body = body.replace("params = { ", f"params = {{ distilled = {distilled}, ", 1)
+if fast:
+    body = body.replace("params = { ", f"params = {{ fast_autoencoder = {fast}, ", 1)
 if k:
     body = body.replace("params = { ", f"params = {{ samples = {int(k)}, ", 1)
     body += '\n[node.outputs.uncertainty]\ndtype = "f32"\nshape = [128, 256]\n'
@@ -60,15 +64,17 @@ for run in idle hog; do
         --summary "$out/$run.json" > "$out/$run.log" 2>&1
 done
 
-python3 - "$out" "$frames" "${GRAPH:-graph.toml}" "${SAMPLES:-}" "${STEPS:-}" "${DISTILLED:-}" "${loads[@]}" <<'PY'
+python3 - "$out" "$frames" "${GRAPH:-graph.toml}" "${SAMPLES:-}" "${STEPS:-}" "${DISTILLED:-}" "${FAST_AUTOENCODER:-}" "${loads[@]}" <<'PY'
 import json, os, sys
-out, frames, graph, samples, steps, distilled = sys.argv[1:7]
-loads = sys.argv[7:]
+out, frames, graph, samples, steps, distilled, fast = sys.argv[1:8]
+loads = sys.argv[8:]
 env = ((f"GRAPH={graph} " if graph != "graph.toml" else "") + (f"SAMPLES={samples} " if samples else "")
-       + (f"STEPS={steps} " if steps else "") + (f"DISTILLED={distilled} " if distilled else ""))
+       + (f"STEPS={steps} " if steps else "") + (f"DISTILLED={distilled} " if distilled else "")
+       + (f"FAST_AUTOENCODER={fast} " if fast else ""))
 setting = ", ".join(x for x in [f"{samples} samples a frame" if samples else "",
                                 f"{steps} DDIM step(s)" if steps else "",
-                                f"distilled = {distilled}" if distilled else ""] if x)
+                                f"distilled = {distilled}" if distilled else "",
+                                f"fast_autoencoder = {fast}" if fast else ""] if x)
 with open("/proc/cpuinfo") as f:
     cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
 runs = {r: json.load(open(f"{out}/{r}.json")) for r in ["idle", "hog"]}
