@@ -53,9 +53,12 @@ def main():
     enc, dec = build_one("vae_encoder_fast"), build_one("vae_decoder_fast")
     params = list(enc.parameters()) + list(dec.parameters())
 
+    def stage1(idx):
+        return D.norm_depth(torch.from_numpy(np.asarray(radar_pred[idx], np.float32))[:, None])
+
     def inputs(idx, rng):
         gt = D.norm_depth(D.t_depth(s, idx))
-        rd = D.norm_depth(torch.from_numpy(np.asarray(radar_pred[idx], np.float32))[:, None])
+        rd = stage1(idx)
         pick = torch.from_numpy(rng.random(len(idx)) < 0.5)[:, None, None, None]
         return torch.where(pick, rd, gt)
 
@@ -81,13 +84,14 @@ def main():
         e2e, dec_only, lat = [], [], []
         for i in range(0, len(va), 32):
             idx = va[i:i + 32]
-            rd = D.norm_depth(torch.from_numpy(np.asarray(radar_pred[idx], np.float32))[:, None])
+            rd = stage1(idx)
             z0 = teacher["vae_encoder"](D.norm_depth(D.t_depth(s, idx)))
             zc = teacher["vae_encoder"](rd)
+            z = enc(rd)
             teacher_rd = D.denorm_depth(teacher["vae_decoder"](zc))
-            e2e.append(float((D.denorm_depth(dec(enc(rd))) - teacher_rd).abs().mean()))
+            e2e.append(float((D.denorm_depth(dec(z)) - teacher_rd).abs().mean()))
             dec_only.append(float((D.denorm_depth(dec(z0)) - D.denorm_depth(teacher["vae_decoder"](z0))).abs().mean()))
-            lat.append(float((enc(rd) - zc).pow(2).mean()))
+            lat.append(float((z - zc).pow(2).mean()))
         return {"val_mae_m_against_teacher_round_trip_of_radar_depth": float(np.mean(e2e)),
                 "val_mae_m_against_teacher_decoder_of_gt_latents": float(np.mean(dec_only)),
                 "val_latent_mse_of_radar_depth": float(np.mean(lat))}

@@ -57,8 +57,9 @@ impl Pacer {
         } else {
             Duration::ZERO
         };
+        let p = period.as_nanos() as u64;
         let origin_ns = origin_ns.unwrap_or(now_ns);
-        let anchor_ns = match period.as_nanos() as u64 {
+        let anchor_ns = match p {
             0 => origin_ns,
             p => origin_ns.div_ceil(p).saturating_mul(p),
         };
@@ -69,12 +70,11 @@ impl Pacer {
                 .unwrap_or(now)
         };
         let mut frame = resume.unwrap_or(0);
-        let p = period.as_nanos();
         if let Some(next) = resume
             && free_running
             && p > 0
         {
-            let slot = now.saturating_duration_since(anchor).as_nanos() / p;
+            let slot = now.saturating_duration_since(anchor).as_nanos() / u128::from(p);
             frame = next.max(slot as u64);
         }
         Pacer {
