@@ -23,8 +23,13 @@ CANDIDATES = [
     ("radar_depth", "v4", "v4", {}),
     ("vae_encoder", "v3", "v3", {}),
     ("vae_encoder", "v4", "v4", {}),
+    # The distilled autoencoder's structure (config.FAST_AUTOENCODER), and it narrowed at 32x64.
+    ("vae_encoder", "fast", "v4", dict(blocks=(0, 0, 0, 1))),
+    ("vae_encoder", "fast_w16", "v4", dict(blocks=(0, 0, 0, 1), ch=(8, 16, 16, 32))),
     ("vae_decoder", "v3", "v3", {}),
     ("vae_decoder", "v4", "v4", {}),
+    ("vae_decoder", "fast", "v4", dict(blocks=(0, 0, 0, 1))),
+    ("vae_decoder", "fast_w16", "v4", dict(blocks=(0, 0, 0, 1), ch=(4, 8, 16, 32))),
     ("unet", "v3", "v3", {}),
     ("unet", "v3_layernorm", "v3", dict(norm="layernorm")),
     ("unet", "v3_matmulnorm", "v3", dict(norm="matmul")),
