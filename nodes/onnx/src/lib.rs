@@ -377,10 +377,12 @@ fn run_tract(
     let out = state
         .run(feed)
         .map_err(|e| interface.error(format!("inference failed: {e:#}")))?;
+    // A tract tensor is dense: one copy of its slice, not an element-wise walk of an
+    // n-dimensional view (which was a fifth of a small model's run).
     out.iter()
         .map(|t| {
-            t.to_plain_array_view::<f32>()
-                .map(|v| v.iter().copied().collect())
+            t.try_as_plain_ram()
+                .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
                 .map_err(|e| interface.error(format!("output: {e}")))
         })
         .collect()
