@@ -192,14 +192,22 @@ pub fn run_node_validated<V>(
         return answer_validate(&contract, &args, &validate);
     }
     run_node(contract, |ctx| {
-        let value = {
-            let entry = ctx.entry();
-            let value = validate(&entry)?;
-            entry.check_upstream_packing()?;
-            value
-        };
+        let value = validated(ctx, &validate)?;
         body(ctx, value)
     })
+}
+
+/// What a validated node checks at start, before its body: `validate` on its entry, then
+/// its upstream's packing. The test harness starts nodes through it too
+/// ([`NodeTest::run_validated`](crate::testing::NodeTest::run_validated)).
+pub(crate) fn validated<V>(
+    ctx: &NodeContext,
+    validate: impl Fn(&NodeEntry) -> Result<V, Refusal>,
+) -> crate::Result<V> {
+    let entry = ctx.entry();
+    let value = validate(&entry)?;
+    entry.check_upstream_packing()?;
+    Ok(value)
 }
 
 /// Print the [`Validation`] of `--graph G --node ID`; exit 0 when the node accepts it.

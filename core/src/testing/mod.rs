@@ -76,8 +76,9 @@
 
 #![warn(missing_docs)]
 
-use crate::contract::Contract;
-use crate::error::{Error, Result};
+use crate::contract::{Contract, Refusal};
+use crate::entry::NodeEntry;
+use crate::error::{Error, ExitClass, Result};
 use crate::graph::spec::DTypeSet;
 use crate::graph::{AlignPolicy, Dim, Graph, OutputSpec, Overflow};
 use crate::node::{AlignedBytes, FedFrame, FrameMeta, NodeContext};
@@ -89,6 +90,19 @@ use toml::{Table, Value};
 mod run;
 use run::Published;
 pub use run::{Frame, Run};
+
+/// The message of a node's refusal to start (from [`NodeTest::run`] or
+/// [`NodeTest::run_validated`]), which must be a configuration error, never restarted into.
+/// Panics when the node ran, or failed otherwise.
+pub fn refusal(ran: Result<Run>) -> String {
+    match ran {
+        Ok(_) => panic!("the node started"),
+        Err(e) => {
+            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
+            e.to_string()
+        }
+    }
+}
 
 /// A concrete shape as a port declaration's dims.
 pub fn fixed(dims: &[u64]) -> Vec<Dim> {
@@ -296,6 +310,20 @@ impl NodeTest {
     pub fn end(mut self, name: &str) -> Self {
         self.feed.entry(name.into()).or_default().push(Fed::End);
         self
+    }
+
+    /// Start a validated node in this process as
+    /// [`run_node_validated`](crate::entry::run_node_validated) starts it: `validate` on its
+    /// entry and the upstream packing check, then `body` with what `validate` returned.
+    pub fn run_validated<V>(
+        self,
+        validate: impl Fn(&NodeEntry) -> std::result::Result<V, Refusal>,
+        body: impl FnOnce(&mut NodeContext, V) -> Result<()>,
+    ) -> Result<Run> {
+        self.run(|ctx| {
+            let value = crate::entry::validated(ctx, validate)?;
+            body(ctx, value)
+        })
     }
 
     /// Start the node in this process and run `body` to its end; then, as

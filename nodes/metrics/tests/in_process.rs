@@ -32,10 +32,7 @@ fn wall() -> Vec<f32> {
 }
 
 fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let checked = validate(&ctx.entry())?;
-        run(ctx, checked)
-    })
+    test.run_validated(validate, run)
 }
 
 /// The node with the ground truth of `[h, w]` frames and the `methods` connected, and

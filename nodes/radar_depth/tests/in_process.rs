@@ -1,9 +1,8 @@
 //! The node's body in this process, fed spectra through `gradeflow_core::testing`, on the
 //! shipped Stage 1 model and its PyTorch parity tensors (`models/grade-sim/parity`).
 
-use gradeflow_core::error::ExitClass;
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run, fixed};
+use gradeflow_core::testing::{NodeTest, Run, fixed, refusal};
 use gradeflow_onnx::parity::read_npy;
 use gradeflow_radar_depth::{contract, run, validate};
 use prost::Message;
@@ -38,10 +37,7 @@ fn meta(frame_id: u64, flags: u32) -> FrameMeta {
 
 /// The node as `run_node_validated` starts it: the hook on its entry, then the body.
 fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let model = validate(&ctx.entry())?;
-        run(ctx, model)
-    })
+    test.run_validated(validate, run)
 }
 
 /// The node wired as in `graph.toml`: the fft's spectrum in, `[128, 256]` depth out.
@@ -161,14 +157,7 @@ fn non_finite_depth_is_published_flagged_degraded_and_the_next_frame_is_clean() 
 
 /// The message of a refusal at start.
 fn refused(test: NodeTest) -> String {
-    match start(test.end("spectrum")) {
-        Ok(_) => panic!("the node started"),
-        Err(e) => {
-            // Never restarted into the same error.
-            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
-            e.to_string()
-        }
-    }
+    refusal(start(test.end("spectrum")))
 }
 
 #[test]

@@ -2,9 +2,8 @@
 //! written here as ONNX protobufs: an affine map whose output the test knows exactly, and
 //! models that break the contract.
 
-use gradeflow_core::error::ExitClass;
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run, fixed};
+use gradeflow_core::testing::{NodeTest, Run, fixed, refusal};
 use gradeflow_refiner::{contract, run, validate};
 use prost::Message;
 use std::path::{Path, PathBuf};
@@ -94,10 +93,7 @@ fn node(model: &Path) -> NodeTest {
 }
 
 fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let model = validate(&ctx.entry())?;
-        run(ctx, model)
-    })
+    test.run_validated(validate, run)
 }
 
 fn meta(frame_id: u64) -> FrameMeta {
@@ -133,14 +129,7 @@ fn every_radar_depth_is_refined_by_the_model_with_its_frame_metadata() -> Result
 #[test]
 fn models_and_ports_that_break_the_contract_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
-    let refused = |test: NodeTest| match start(test.end("radar_depth")) {
-        Ok(_) => panic!("the node started"),
-        Err(e) => {
-            // Never restarted into the same error.
-            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
-            e.to_string()
-        }
-    };
+    let refused = |test: NodeTest| refusal(start(test.end("radar_depth")));
     let wrong_input = affine_model(dir.path(), "spectrum", "depth", [16, 32], 1.0, 0.0);
     assert!(refused(node(&wrong_input)).contains("model"));
     let wrong_output = affine_model(dir.path(), "radar_depth", "disparity", [16, 32], 1.0, 0.0);

@@ -3,7 +3,7 @@
 //! the inputs a mode needs or does not use refused at start, naming the input.
 
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run, fixed};
+use gradeflow_core::testing::{NodeTest, Run, fixed, refusal};
 use gradeflow_rgb_control::{contract, haze, run, validate};
 
 const IMAGE: [u64; 3] = [4, 6, 3];
@@ -30,10 +30,7 @@ fn node(mode: &str) -> NodeTest {
 }
 
 fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let checked = validate(&ctx.entry())?;
-        run(ctx, checked)
-    })
+    test.run_validated(validate, run)
 }
 
 /// The images `mode` publishes for frames 0 and 1 of the same clear image.
@@ -105,10 +102,7 @@ fn haze_mixes_the_clear_image_at_the_frames_mean_transmission() -> Result<()> {
 }
 
 fn refused(test: NodeTest) -> String {
-    match start(test.end("clear")) {
-        Ok(_) => panic!("the node started"),
-        Err(e) => e.to_string(),
-    }
+    refusal(start(test.end("clear")))
 }
 
 #[test]

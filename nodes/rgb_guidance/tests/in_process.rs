@@ -2,9 +2,8 @@
 //! `gradeflow_core::testing`, on the shipped models and their PyTorch parity tensors
 //! (`models/grade-sim/parity`).
 
-use gradeflow_core::error::ExitClass;
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run, fixed};
+use gradeflow_core::testing::{NodeTest, Run, fixed, refusal};
 use gradeflow_onnx::parity::read_npy;
 use gradeflow_onnx::{Backend, Model};
 use gradeflow_rgb_guidance::{depth, guidance};
@@ -73,17 +72,11 @@ fn relative_error(a: &[f32], b: &[f32]) -> f32 {
 }
 
 fn start_guidance(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let model = guidance::validate(&ctx.entry())?;
-        guidance::run(ctx, model)
-    })
+    test.run_validated(guidance::validate, guidance::run)
 }
 
 fn start_depth(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let model = depth::validate(&ctx.entry())?;
-        depth::run(ctx, model)
-    })
+    test.run_validated(depth::validate, depth::run)
 }
 
 /// A node of `contract` wired as in `graph.toml`: the camera's image in.
@@ -160,17 +153,6 @@ fn depth_is_the_models_in_metres_with_the_frames_metadata() -> Result<()> {
     Ok(())
 }
 
-/// The message of a refusal at start, which is never restarted into.
-fn refused(ran: Result<Run>) -> String {
-    match ran {
-        Ok(_) => panic!("the node started"),
-        Err(e) => {
-            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
-            e.to_string()
-        }
-    }
-}
-
 #[test]
 fn models_and_ports_that_do_not_fit_are_refused_naming_the_key() {
     let features = |k: u64| {
@@ -178,13 +160,13 @@ fn models_and_ports_that_do_not_fit_are_refused_naming_the_key() {
             .output("features", DType::F32, fixed(&[k]))
             .end("rgb")
     };
-    let packed = refused(start_guidance(features(100)));
+    let packed = refusal(start_guidance(features(100)));
     assert!(
         packed.contains("outputs.features") && packed.contains(&K.to_string()),
         "{packed}"
     );
     // The depth model has an output that is no residual.
-    let not_guidance = refused(start_guidance(
+    let not_guidance = refusal(start_guidance(
         features(K).param("model", "models/grade-sim/rgb_depth.onnx"),
     ));
     assert!(
@@ -192,7 +174,7 @@ fn models_and_ports_that_do_not_fit_are_refused_naming_the_key() {
         "{not_guidance}"
     );
     // The camera must send the model's image size.
-    let small = refused(start_guidance(
+    let small = refusal(start_guidance(
         NodeTest::new(guidance::contract())
             .graph_dir(root())
             .input("rgb", DType::U8, fixed(&[64, 64, 3]))
@@ -209,13 +191,13 @@ fn models_and_ports_that_do_not_fit_are_refused_naming_the_key() {
             .output("depth", DType::F32, fixed(&hw))
             .end("rgb")
     };
-    let shape = refused(start_depth(depth_node([64, 64])));
+    let shape = refusal(start_depth(depth_node([64, 64])));
     assert!(
         shape.contains("outputs.depth") && shape.contains("[128, 256]"),
         "{shape}"
     );
     // The guidance model makes no `depth`.
-    let no_depth = refused(start_depth(
+    let no_depth = refusal(start_depth(
         depth_node([128, 256]).param("model", "models/grade-sim/rgb_guidance.onnx"),
     ));
     assert!(

@@ -2,9 +2,8 @@
 //! alter, and starting the node in process. Each binary uses part of it.
 #![allow(dead_code)]
 
-use gradeflow_core::error::ExitClass;
 use gradeflow_core::prelude::*;
-use gradeflow_core::testing::{NodeTest, Run};
+use gradeflow_core::testing::{NodeTest, Run, refusal};
 use gradeflow_diffusion::{run, validate};
 use std::path::{Path, PathBuf};
 
@@ -35,19 +34,10 @@ pub fn copy_of_models() -> tempfile::TempDir {
 
 /// The node's checks, then its body, on `test`.
 pub fn start(test: NodeTest) -> Result<Run> {
-    test.run(|ctx| {
-        let checked = validate(&ctx.entry())?;
-        run(ctx, checked)
-    })
+    test.run_validated(validate, run)
 }
 
 /// The message of a refusal at start, which is never restarted into.
 pub fn refused(test: NodeTest) -> String {
-    match start(test.end("radar_depth")) {
-        Ok(_) => panic!("the node started"),
-        Err(e) => {
-            assert_eq!(e.exit_class(), ExitClass::Configuration, "{e}");
-            e.to_string()
-        }
-    }
+    refusal(start(test.end("radar_depth")))
 }
