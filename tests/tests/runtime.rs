@@ -605,7 +605,17 @@ fn ipc_bench_measures_all_three_transports() {
     let json = s.path("bench.json");
     let out = std::process::Command::new(bin("gradeflow"))
         .args([
-            "bench", "ipc", "--sizes", "1K,64K", "--count", "30", "--rounds", "3", "--json",
+            "bench",
+            "ipc",
+            "--sizes",
+            "1K,64K",
+            "--count",
+            "30",
+            "--rounds",
+            "3",
+            "--pause-us",
+            "700",
+            "--json",
         ])
         .arg(&json)
         .output()
@@ -623,9 +633,14 @@ fn ipc_bench_measures_all_three_transports() {
             assert!(r[key].as_f64().unwrap() > 0.0, "{r}");
         }
         assert!(r["p50_us"].as_f64() <= r["p99_us"].as_f64());
+        assert_eq!(r["pause_us"], 700, "{r}");
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("sdk/raw p50"), "{stdout}");
+    assert!(
+        stdout.contains("700 µs before each at every size"),
+        "{stdout}"
+    );
     assert!(stdout.contains("in 3 interleaved rounds"), "{stdout}");
 }
 

@@ -70,6 +70,12 @@ pub struct TableArgs {
     rounds: u64,
     #[arg(long, value_enum, default_value_t = Wake::Waitset)]
     wake: Wake,
+    /// The sender's pause before each timed message, in µs, the same at every size
+    /// (default: bytes / 1024, from 1 to 20 ms, so that a large frame is delivered before
+    /// the next is made). On a VM a receiver's wake-up slows with the time it slept, so
+    /// sizes compare cleanly only at one pause.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pause_us: Option<u64>,
     /// Write one JSON record per transport and size here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -208,6 +214,7 @@ pub fn run(cmd: BenchCmd) -> Result<ExitCode> {
         transports: &transports,
         count: table.count,
         rounds: table.rounds,
+        pause_us: table.pause_us,
         json: table.json.as_deref(),
     };
     crate::bench_table::run(&plan, &peers)?;

@@ -17,6 +17,8 @@ use std::path::Path;
 pub struct Record {
     transport: &'static str,
     bytes: usize,
+    /// The sender's pause before each timed message.
+    pause_us: u64,
     p50_us: f64,
     p99_us: f64,
     max_us: f64,
@@ -36,6 +38,8 @@ pub struct Plan<'a> {
     /// Timed messages per size and transport, over all rounds.
     pub count: u64,
     pub rounds: u64,
+    /// The pause before each timed message; `None`: scaled with the size ([`turn`]).
+    pub pause_us: Option<u64>,
     pub json: Option<&'a Path>,
 }
 
@@ -49,8 +53,12 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
         load()
     );
     let per_round = plan.count.div_ceil(plan.rounds);
+    let pause = match plan.pause_us {
+        Some(us) => format!("{us} µs before each at every size"),
+        None => "a pause of bytes / 1024 µs (1-20 ms) before each".to_string(),
+    };
     println!(
-        "wake-up: {:?}; {} timed messages per size and transport after warm-up, in {} interleaved rounds\n",
+        "wake-up: {:?}; {} timed messages per size and transport after warm-up, {pause}, in {} interleaved rounds\n",
         peers.wake,
         per_round * plan.rounds,
         plan.rounds
@@ -61,7 +69,7 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
     );
     let mut records = vec![];
     for &bytes in plan.sizes {
-        let p = turn(bytes, per_round);
+        let p = turn(bytes, per_round, plan.pause_us);
         let mut pooled: Vec<Pool> = vec![Default::default(); plan.transports.len()];
         for round in 0..plan.rounds {
             for (i, &t) in plan.transports.iter().enumerate() {
@@ -75,7 +83,7 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
             }
         }
         for (&t, pool) in plan.transports.iter().zip(pooled) {
-            let r = record(t, bytes, pool)?;
+            let r = record(t, &p, pool)?;
             println!(
                 "{:<14} {:>10} {:>9.1} {:>9.1} {:>9.1} {:>11.0}",
                 r.transport, r.bytes, r.p50_us, r.p99_us, r.max_us, r.msgs_per_s
@@ -99,15 +107,16 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
     Ok(())
 }
 
-/// The receiver's side of one turn of `count` timed messages of `bytes`.
-fn turn(bytes: usize, count: u64) -> PeerParams {
+/// The receiver's side of one turn of `count` timed messages of `bytes`, each after
+/// `pause_us`, or by default after a pause that grows with the size.
+fn turn(bytes: usize, count: u64, pause_us: Option<u64>) -> PeerParams {
     PeerParams {
         role: Role::Rx,
         bytes,
         count,
         warmup: WARMUP,
         // Large frames at a lower rate so each one is delivered before the next is produced.
-        period_us: (bytes as u64 / 1024).clamp(1000, 20_000),
+        period_us: pause_us.unwrap_or((bytes as u64 / 1024).clamp(1000, 20_000)),
         burst: (256 * 1024 * 1024 / bytes as u64).clamp(32, 2000),
     }
 }
@@ -165,7 +174,8 @@ struct Pool {
 }
 
 /// Latency quantiles of the pooled samples; throughput is the median round's burst.
-fn record(t: Transport, bytes: usize, pool: Pool) -> Result<Record> {
+fn record(t: Transport, p: &PeerParams, pool: Pool) -> Result<Record> {
+    let bytes = p.bytes;
     let Pool {
         mut lat,
         mut bursts,
@@ -177,10 +187,11 @@ fn record(t: Transport, bytes: usize, pool: Pool) -> Result<Record> {
     }
     lat.sort_unstable();
     bursts.sort_by(f64::total_cmp);
-    let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
+    let q = |quantile: f64| lat[((lat.len() - 1) as f64 * quantile).round() as usize] as f64 / 1e3;
     Ok(Record {
         transport: t.name(),
         bytes,
+        pause_us: p.period_us,
         p50_us: q(0.50),
         p99_us: q(0.99),
         max_us: *lat.last().expect("non-empty") as f64 / 1e3,
