@@ -70,12 +70,11 @@ pub struct TableArgs {
     rounds: u64,
     #[arg(long, value_enum, default_value_t = Wake::Waitset)]
     wake: Wake,
-    /// The sender's pause before each timed message, in µs, the same at every size
-    /// (default: bytes / 1024, from 1 to 20 ms, so that a large frame is delivered before
-    /// the next is made). On a VM a receiver's wake-up slows with the time it slept, so
-    /// sizes compare cleanly only at one pause.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
-    pause_us: Option<u64>,
+    /// The sender's pause before each timed message, in µs, the same at every size: a
+    /// receiver's wake-up slows with the time it slept (on a VM: 27 µs after 1 ms, 97 µs
+    /// after 16 ms), so sizes compare only at one pause.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
+    pause_us: u64,
     /// Write one JSON record per transport and size here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -160,8 +159,8 @@ pub struct Peers {
 }
 
 /// How to build the peer frameworks' binaries, for the error that finds one missing.
-pub const BUILD_PEERS: &str = "build them with `cargo build --release --manifest-path tools/bench/peers/Cargo.toml` \
-     (or pass --peers-bin DIR)";
+pub const BUILD_PEERS: &str = "build them with `cargo build --release --manifest-path tools/bench/peers/Cargo.toml \
+     --target-dir target/peers` (or pass --peers-bin DIR)";
 
 impl Peers {
     fn find(transports: &[Transport], a: &TableArgs) -> Result<Peers> {

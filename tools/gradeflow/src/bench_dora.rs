@@ -211,7 +211,7 @@ mod tests {
         let text = err.to_string();
         assert!(text.contains("/nonexistent/dora-peer"), "{text}");
         assert!(
-            text.contains("--manifest-path tools/bench/peers/Cargo.toml"),
+            text.contains("--manifest-path tools/bench/peers/Cargo.toml --target-dir target/peers"),
             "{text}"
         );
     }

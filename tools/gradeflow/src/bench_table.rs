@@ -38,8 +38,8 @@ pub struct Plan<'a> {
     /// Timed messages per size and transport, over all rounds.
     pub count: u64,
     pub rounds: u64,
-    /// The pause before each timed message; `None`: scaled with the size ([`turn`]).
-    pub pause_us: Option<u64>,
+    /// The sender's pause before each timed message, at every size.
+    pub pause_us: u64,
     pub json: Option<&'a Path>,
 }
 
@@ -53,14 +53,11 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
         load()
     );
     let per_round = plan.count.div_ceil(plan.rounds);
-    let pause = match plan.pause_us {
-        Some(us) => format!("{us} µs before each at every size"),
-        None => "a pause of bytes / 1024 µs (1-20 ms) before each".to_string(),
-    };
     println!(
-        "wake-up: {:?}; {} timed messages per size and transport after warm-up, {pause}, in {} interleaved rounds\n",
+        "wake-up: {:?}; {} timed messages per size and transport after warm-up, {} µs before each at every size, in {} interleaved rounds\n",
         peers.wake,
         per_round * plan.rounds,
+        plan.pause_us,
         plan.rounds
     );
     println!(
@@ -108,15 +105,14 @@ pub fn run(plan: &Plan, peers: &Peers) -> Result<()> {
 }
 
 /// The receiver's side of one turn of `count` timed messages of `bytes`, each after
-/// `pause_us`, or by default after a pause that grows with the size.
-fn turn(bytes: usize, count: u64, pause_us: Option<u64>) -> PeerParams {
+/// `pause_us`.
+fn turn(bytes: usize, count: u64, pause_us: u64) -> PeerParams {
     PeerParams {
         role: Role::Rx,
         bytes,
         count,
         warmup: WARMUP,
-        // Large frames at a lower rate so each one is delivered before the next is produced.
-        period_us: pause_us.unwrap_or((bytes as u64 / 1024).clamp(1000, 20_000)),
+        period_us: pause_us,
         burst: (256 * 1024 * 1024 / bytes as u64).clamp(32, 2000),
     }
 }
