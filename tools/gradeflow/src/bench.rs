@@ -71,8 +71,8 @@ pub struct TableArgs {
     #[arg(long, value_enum, default_value_t = Wake::Waitset)]
     wake: Wake,
     /// The sender's pause before each timed message, in µs, the same at every size: a
-    /// receiver's wake-up slows with the time it slept (on a VM: 27 µs after 1 ms, 97 µs
-    /// after 16 ms), so sizes compare only at one pause.
+    /// receiver's wake-up slows with the time it slept (raw iceoryx2 at 4 MiB on a 2-vCPU
+    /// VM: 39 µs after 1 ms, 88 µs after 16 ms), so sizes compare only at one pause.
     #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
     pause_us: u64,
     /// Write one JSON record per transport and size here.
