@@ -12,6 +12,7 @@
 //! - [`supervisor`]: starts, watches and restarts node processes.
 //! - [`counters`]: exact per-port frame accounting that survives a node's death.
 //! - [`wire`]: the tensor message as bytes, for recordings and links between hosts.
+//! - [`heap`]: a node process keeps the memory it frees for its next frame.
 
 #![warn(missing_docs)]
 
@@ -21,6 +22,7 @@ pub mod counters;
 pub mod entry;
 pub mod error;
 pub mod graph;
+pub mod heap;
 pub mod logging;
 pub mod node;
 pub mod params;

@@ -186,8 +186,14 @@ impl Scratch {
 
 /// `gradeflow run GRAPH ARGS…` with logs captured to `run.log` in the scratch dir.
 pub fn start_run(s: &Scratch, graph: &Path, args: &[&str]) -> Child {
+    start_run_with_env(s, graph, args, &[])
+}
+
+/// [`start_run`] with `env` set for the run and the nodes it starts.
+pub fn start_run_with_env(s: &Scratch, graph: &Path, args: &[&str], env: &[(&str, &str)]) -> Child {
     let log = std::fs::File::create(s.path("run.log")).expect("log file");
     Command::new(bin("gradeflow"))
+        .envs(env.iter().copied())
         .arg("run")
         .arg(graph)
         .args(["--summary"])

@@ -775,6 +775,51 @@ fn a_configuration_error_fails_the_graph_at_once_and_is_never_restarted() {
 }
 
 #[test]
+fn a_misspelt_heap_policy_fails_each_node_at_once_as_a_configuration_error() {
+    let _serial = serial();
+    let s = Scratch::new("heap-policy");
+    let graph = s.graph(
+        r#"
+[graph]
+name = "{name}"
+
+[[node]]
+id = "src"
+exec = "gradeflow-tick"
+params = { rate_hz = 20.0 }
+restart = { policy = "on-failure", max_restarts = 5 }
+[node.outputs.tick]
+dtype = "u64"
+shape = [1]
+
+[[node]]
+id = "sink"
+exec = "gradeflow-sink"
+inputs = { t = "src/tick" }
+restart = { policy = "on-failure", max_restarts = 5 }
+"#,
+    );
+    let t = Instant::now();
+    let mut run = start_run_with_env(
+        &s,
+        &graph,
+        &["--duration", "20s"],
+        &[("GRADEFLOW_HEAP", "sytem")],
+    );
+    let status = wait_for(&mut run, Duration::from_secs(15));
+    let log = log(&s);
+    assert_eq!(status.code(), Some(1), "{log}");
+    assert!(t.elapsed() < Duration::from_secs(5), "{log}");
+    assert!(!log.contains("restarting"), "{log}");
+    assert!(
+        log.contains(
+            r#"configuration error, not restarted: GRADEFLOW_HEAP="sytem": expected "retain" or "system""#
+        ),
+        "{log}"
+    );
+}
+
+#[test]
 fn the_restart_budget_counts_within_its_window_not_over_the_lifetime() {
     let _serial = serial();
     // Crashes 0.2 s after each start; restarts come about 0.9 s apart.

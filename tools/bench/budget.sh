@@ -12,6 +12,8 @@
 #   DISTILLED=false                                 the teacher undistilled, not the student)
 #   FAST_AUTOENCODER=true tools/bench/budget.sh   (the diffusion node on the distilled
 #                                                  autoencoder, vae_*_fast.onnx)
+#   GRADEFLOW_HEAP=system tools/bench/budget.sh   (nodes on the C library's heap defaults,
+#                                                  the control of core/src/heap.rs)
 #
 # Per node: CPU per source frame (a node that handles only some frames, like metrics with
 # score_every, counts at its share), rate, latency and drops, from the run summaries
@@ -70,15 +72,18 @@ out, frames, graph, samples, steps, distilled, fast = sys.argv[1:8]
 loads = sys.argv[8:]
 env = ((f"GRAPH={graph} " if graph != "graph.toml" else "") + (f"SAMPLES={samples} " if samples else "")
        + (f"STEPS={steps} " if steps else "") + (f"DISTILLED={distilled} " if distilled else "")
-       + (f"FAST_AUTOENCODER={fast} " if fast else ""))
+       + (f"FAST_AUTOENCODER={fast} " if fast else "")
+       + (f"GRADEFLOW_HEAP={os.environ['GRADEFLOW_HEAP']} " if os.environ.get("GRADEFLOW_HEAP") else ""))
 setting = ", ".join(x for x in [f"{samples} samples a frame" if samples else "",
                                 f"{steps} DDIM step(s)" if steps else "",
                                 f"distilled = {distilled}" if distilled else "",
                                 f"fast_autoencoder = {fast}" if fast else ""] if x)
+heap = os.environ.get("GRADEFLOW_HEAP")
 with open("/proc/cpuinfo") as f:
     cpu = next(l.split(":", 1)[1].strip() for l in f if l.startswith("model name"))
 runs = {r: json.load(open(f"{out}/{r}.json")) for r in ["idle", "hog"]}
-lines = [f"# CPU budget of {graph}{f', diffusion with {setting}' if setting else ''} ({frames} frames a run)\n",
+lines = [f"# CPU budget of {graph}{f', diffusion with {setting}' if setting else ''}"
+         f"{f', heap policy {heap}' if heap else ''} ({frames} frames a run)\n",
          f"Machine: {os.cpu_count()} vCPUs, {cpu}. Load average (1, 5, 15 min) at the start of "
          f"the idle run: {loads[0]}; of the run beside a one-core busy loop: {loads[1]}.",
          f"Command: `{env}tools/bench/budget.sh {frames}`\n",

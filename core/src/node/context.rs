@@ -12,6 +12,7 @@ use crate::counters::Counters;
 use crate::entry::NodeEntry;
 use crate::error::{Context, Error, ErrorKind, ExitClass, Result};
 use crate::graph::{Graph, NodeSpec, OutputSpec, check, split_port};
+use crate::heap::HeapPolicy;
 use crate::stats::NodeStats;
 use crate::transport::{self, Ipc};
 use serde::de::DeserializeOwned;
@@ -47,8 +48,9 @@ pub struct NodeContext {
     pub(super) outputs: RefCell<Vec<Rc<OutputInner>>>,
 }
 
-/// Run a node: answers `--contract`, parses `--graph/--node`, sets up logging, runs `body`,
-/// sends end-of-stream on success and maps errors to a non-zero exit code.
+/// Run a node: answers `--contract`, parses `--graph/--node`, sets up logging and the heap
+/// ([`crate::heap`]), runs `body`, sends end-of-stream on success and maps errors to a
+/// non-zero exit code.
 pub fn run_node(contract: Contract, body: impl FnOnce(&mut NodeContext) -> Result<()>) -> ExitCode {
     let args = std::env::args().skip(1).collect();
     ExitCode::from(run_node_with_args(contract, args, body))
@@ -78,6 +80,13 @@ pub fn run_node_with_args(
         ));
     }
     crate::logging::init();
+    match HeapPolicy::from_env() {
+        Ok(policy) => policy.apply(),
+        Err(e) => {
+            tracing::error!("{}", e.report());
+            return e.exit_class().code();
+        }
+    }
     let mut ctx = match NodeContext::from_args(contract, args) {
         Ok(ctx) => ctx,
         Err(e) => {

@@ -5,10 +5,14 @@
 //! target/release/examples/render_timing [OUT_DIR [BETA...]]
 //! ```
 //!
+//! The heap keeps freed memory as a node's does ([`gradeflow_core::heap`]);
+//! `GRADEFLOW_HEAP=system` times it on the C library's defaults instead.
+//!
 //! With `OUT_DIR`, each of four frames is written as `{frame}_clear.png`, `{frame}_depth.png`
 //! and, for each `BETA` (1/m, white smoke; default: the building's schedule),
 //! `{frame}_beta{BETA}.png`.
 use gradeflow_camera::{Camera, Intrinsics, MAX_BETA, Rendered, Smoke};
+use gradeflow_core::heap::HeapPolicy;
 use gradeflow_scene::Building;
 use image::{GrayImage, RgbImage};
 use std::path::Path;
@@ -42,6 +46,9 @@ fn save_depth(path: &Path, cam: &Camera, r: &Rendered) {
 }
 
 fn main() {
+    HeapPolicy::from_env()
+        .unwrap_or_else(|e| panic!("{e}"))
+        .apply();
     let cam = Camera::new(Intrinsics::with_hfov(256, 128, 90.0), 11.18);
     let frames = 100u64;
     let buildings: Vec<Building> = (0..5).map(Building::generate).collect();
