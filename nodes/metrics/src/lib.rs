@@ -7,8 +7,9 @@
 //!   of the normalised depths, over pixel pairs that both have ground truth.
 //! - Chamfer distance (m², the sum of the two mean squared nearest-neighbour distances) and
 //!   Modified Hausdorff distance (m, the larger mean directed nearest-neighbour distance)
-//!   between the back-projected clouds (every second pixel per axis by default), with k-d
-//!   trees.
+//!   between the back-projected clouds (every second pixel per axis by default). Exact
+//!   nearest neighbours, sought outward from each point's own pixel, since both clouds come
+//!   from the same pixels, or in k-d trees where a point is far off (`cloud` module).
 //! - LPIPS through an ONNX network when one is configured (the `lpips` module, behind the
 //!   feature of that name); otherwise absent.
 //! - For a method that publishes a per-pixel uncertainty (the `uncertainty` param names its
@@ -193,7 +194,7 @@ pub fn evaluate_against(pred: &[f32], truth: &Truth, config: &MetricsConfig) -> 
     if pred_cloud.is_empty() || truth.cloud.is_empty() {
         return m;
     }
-    let d = truth.cloud.distances_from(&pred_cloud);
+    let d = truth.cloud.distances_from_same_pixels(&pred_cloud);
     m.values.set(Metric::Chamfer, Some(d.chamfer()));
     m.values.set(Metric::Mhd, Some(d.modified_hausdorff()));
     m

@@ -1,8 +1,8 @@
 //! A frame's ground truth, prepared once for every method scored against it: which pixels
 //! have ground truth, its normalised image with its SSIM moments, and its cloud with the
-//! cloud's k-d tree. Scoring three methods then builds each of these once, not three times.
+//! cloud's grid and k-d tree. Scoring three methods then builds each of these once, not three times.
 
-use crate::cloud::{self, Cloud};
+use crate::cloud::Cloud;
 use crate::ssim::Reference;
 use crate::{Intrinsics, MetricsConfig};
 
@@ -39,13 +39,7 @@ impl<'a> Truth<'a> {
             .collect();
         Truth {
             ssim: Reference::new(normalised, h, w),
-            cloud: Cloud::new(cloud::back_project(
-                depth,
-                &valid,
-                [h, w],
-                config.cloud_stride,
-                k,
-            )),
+            cloud: Cloud::back_projected(depth, &valid, [h, w], config.cloud_stride, k),
             depth,
             shape: [h, w],
             intrinsics: k,

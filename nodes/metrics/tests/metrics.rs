@@ -2,7 +2,7 @@
 //! Chamfer and Modified Hausdorff against brute force, and the flags on bad predictions.
 
 use gradeflow_eval::{Flag, Metric};
-use gradeflow_metrics::cloud::CloudDistances;
+use gradeflow_metrics::cloud::{Cloud, CloudDistances};
 use gradeflow_metrics::ssim::{masked_mean, ssim_map};
 use gradeflow_metrics::{Intrinsics, MetricsConfig, evaluate};
 use rand::{Rng, SeedableRng};
@@ -248,8 +248,8 @@ fn lpips_plumbing_matches_the_lpips_package_on_a_small_fixed_network() {
 #[test]
 fn cloud_distances_of_back_projected_frames_match_brute_force() {
     // CD and MHD as `evaluate` computes them, the ground truth's cloud shared across
-    // methods: near and far predictions, noise, holes and every cloud stride, against
-    // brute force.
+    // methods: near and far predictions, noise, holes, points behind the camera and every
+    // cloud stride, against brute force, and the grid search against the k-d trees.
     let gt = scene();
     let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
     let noisy: Vec<f32> = gt.iter().map(|g| g + rng.random_range(-0.3..0.3)).collect();
@@ -264,6 +264,10 @@ fn cloud_distances_of_back_projected_frames_match_brute_force() {
             }
         })
         .collect();
+    // A method that puts some points behind the camera.
+    let behind: Vec<f32> = (0..H * W)
+        .map(|i| if i % 7 == 0 { -gt[i] } else { gt[i] + 0.05 })
+        .collect();
     let config = MetricsConfig {
         cloud_stride: 1,
         ..MetricsConfig::default()
@@ -273,6 +277,7 @@ fn cloud_distances_of_back_projected_frames_match_brute_force() {
         ("far", far),
         ("near", near),
         ("holes", holes),
+        ("behind", behind),
     ] {
         for stride in [1, 2, 3] {
             let config = MetricsConfig {
@@ -288,6 +293,13 @@ fn cloud_distances_of_back_projected_frames_match_brute_force() {
             let a = gradeflow_metrics::cloud::back_project(&filled, &valid, [H, W], stride, K);
             let b = gradeflow_metrics::cloud::back_project(&gt, &valid, [H, W], stride, K);
             let (cd, mhd) = brute(&a, &b);
+            // The grid search finds the k-d tree's distances bit for bit.
+            let truth = Cloud::back_projected(&gt, &valid, [H, W], stride, K);
+            assert_eq!(
+                truth.distances_from_same_pixels(&a),
+                truth.distances_from(&a),
+                "{name} /{stride}"
+            );
             let got = |k: Metric| m.values.get(k).unwrap();
             let close = |x: f64, y: f64| (x - y).abs() <= 1e-5 * y.max(1e-6);
             assert!(
