@@ -140,6 +140,10 @@ inputs = { x = { from = "b/out", queue = 2 } }
     assert!(node(&summary, "sink")["latency_p50_ms"].as_f64().unwrap() > 0.0);
     assert!(node(&summary, "src")["cpu_ms_per_frame"].as_f64().unwrap() > 0.0);
     assert!(node(&summary, "src")["peak_rss_mb"].as_f64().unwrap() > 0.0);
+    assert!(
+        count(&node(&summary, "src")["minor_faults"]) > 0,
+        "{summary}"
+    );
 }
 
 #[test]

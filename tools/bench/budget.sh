@@ -87,17 +87,19 @@ lines = [f"# CPU budget of {graph}{f', diffusion with {setting}' if setting else
          f"Machine: {os.cpu_count()} vCPUs, {cpu}. Load average (1, 5, 15 min) at the start of "
          f"the idle run: {loads[0]}; of the run beside a one-core busy loop: {loads[1]}.",
          f"Command: `{env}tools/bench/budget.sh {frames}`\n",
-         "| node | idle: CPU ms/frame | Hz | latency p50 / p99 ms | drops | hog: CPU ms/frame | Hz | latency p50 / p99 ms | drops |",
-         "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-def cells(s, node):
+         "| node | idle: CPU ms/frame | page faults/frame, start-up included | Hz | latency p50 / p99 ms | drops | hog: CPU ms/frame | Hz | latency p50 / p99 ms | drops |",
+         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+def cells(s, node, faults=False):
     n = s["nodes"][node]
-    return (f"{n['cpu_ms'] / s['source_frames']:.1f} | {n['hz']:.1f} | "
-            f"{n['latency_p50_ms']:.0f} / {n['latency_p99_ms']:.0f} | {n['dropped']}")
+    per_frame = lambda x: x / s["source_frames"]
+    return (f"{per_frame(n['cpu_ms']):.1f} | "
+            + (f"{per_frame(n['minor_faults']):.0f} | " if faults else "")
+            + f"{n['hz']:.1f} | {n['latency_p50_ms']:.0f} / {n['latency_p99_ms']:.0f} | {n['dropped']}")
 for node in runs["idle"]["nodes"]:
-    lines.append(f"| {node} | {cells(runs['idle'], node)} | {cells(runs['hog'], node)} |")
+    lines.append(f"| {node} | {cells(runs['idle'], node, faults=True)} | {cells(runs['hog'], node)} |")
 total = lambda s: f"**{s['cpu_ms_per_frame']:.1f}**"
 drops = lambda s: sum(n["dropped"] for n in s["nodes"].values())
-lines.append(f"| **all** | {total(runs['idle'])} | | | {drops(runs['idle'])} | {total(runs['hog'])} | | | {drops(runs['hog'])} |")
+lines.append(f"| **all** | {total(runs['idle'])} | | | | {drops(runs['idle'])} | {total(runs['hog'])} | | | {drops(runs['hog'])} |")
 for r, s in runs.items():
     settled = ["delivered", "stale", "unmatched", "expired", "malformed", "lost_in_crash", "held"]
     unbalanced = [e for e in s["edges"] if sum(e[k] for k in settled) != e["received"]]

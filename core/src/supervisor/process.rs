@@ -51,6 +51,9 @@ pub struct Reaped {
     pub cpu: Duration,
     /// Peak resident set size, KiB (`ru_maxrss`).
     pub max_rss_kb: u64,
+    /// Page faults served without I/O (`ru_minflt`): mostly fresh pages of memory the
+    /// process had handed back ([`crate::heap`]).
+    pub minor_faults: u64,
 }
 
 /// Spawn `cmd` in its own process group (so a terminal's Ctrl-C reaches only the
@@ -101,6 +104,7 @@ fn reap(pid: u32, options: i32) -> Option<Reaped> {
         status,
         cpu: tv(usage.ru_utime) + tv(usage.ru_stime),
         max_rss_kb: usage.ru_maxrss as u64,
+        minor_faults: usage.ru_minflt as u64,
     })
 }
 

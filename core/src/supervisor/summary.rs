@@ -27,6 +27,8 @@ pub(crate) struct Carried {
     pub cpu: Duration,
     /// Largest peak RSS of the reaped processes, KiB (the kernel's `ru_maxrss`).
     pub peak_rss_kb: u64,
+    /// Minor page faults of the reaped processes.
+    pub minor_faults: u64,
     /// Earliest first frame of the incarnations, ns since the UNIX epoch (0: none yet).
     pub first_frame_ns: u64,
     /// Latest last frame of the incarnations, ns since the UNIX epoch.
@@ -67,9 +69,10 @@ impl Carried {
             + self.dropped_expired
     }
 
-    /// Add a reaped process's CPU time and peak RSS.
+    /// Add a reaped process's CPU time, peak RSS and page faults.
     pub fn add_process(&mut self, r: &Reaped) {
         self.cpu += r.cpu;
+        self.minor_faults += r.minor_faults;
         self.peak_rss_kb = self.peak_rss_kb.max(r.max_rss_kb);
     }
 }
@@ -89,6 +92,9 @@ pub struct NodeSummary {
     pub cpu_ms_per_frame: f64,
     /// Largest peak RSS of the node's processes, MiB.
     pub peak_rss_mb: f64,
+    /// Minor page faults of the node's processes (a frame loop that faults every frame is
+    /// handing memory back to the kernel and taking it again).
+    pub minor_faults: u64,
     /// All frames lost or discarded, the sum of the `dropped_*` counts below.
     pub dropped: u64,
     /// Times the supervisor restarted the node.
@@ -135,6 +141,7 @@ impl NodeSummary {
                 0.0
             },
             peak_rss_mb: carried.peak_rss_kb as f64 / 1024.0,
+            minor_faults: carried.minor_faults,
             dropped: carried.dropped() + last.dropped(),
             restarts,
             dropped_overflow: carried.dropped_overflow + last.dropped_overflow,
