@@ -727,7 +727,10 @@ fn script(s: &Scratch, name: &str, body: &str) {
     std::fs::set_permissions(&path, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
 }
 
-const CRASHING_NODE: &str = r#"
+/// A 20 Hz tick into a sink, as a string literal (so that graphs can extend it in `concat!`).
+macro_rules! tick_to_sink {
+    () => {
+        r#"
 [graph]
 name = "{name}"
 
@@ -743,12 +746,21 @@ shape = [1]
 id = "sink"
 exec = "gradeflow-sink"
 inputs = { t = "src/tick" }
+"#
+    };
+}
 
+const TICK_TO_SINK: &str = tick_to_sink!();
+
+const CRASHING_NODE: &str = concat!(
+    tick_to_sink!(),
+    r#"
 [[node]]
 id = "crashy"
 exec = "./crash.sh"
 contract = false
-"#;
+"#
+);
 
 #[test]
 fn a_configuration_error_fails_the_graph_at_once_and_is_never_restarted() {
@@ -782,27 +794,10 @@ fn a_configuration_error_fails_the_graph_at_once_and_is_never_restarted() {
 fn a_misspelt_heap_policy_fails_each_node_at_once_as_a_configuration_error() {
     let _serial = serial();
     let s = Scratch::new("heap-policy");
-    let graph = s.graph(
-        r#"
-[graph]
-name = "{name}"
-
-[[node]]
-id = "src"
-exec = "gradeflow-tick"
-params = { rate_hz = 20.0 }
-restart = { policy = "on-failure", max_restarts = 5 }
-[node.outputs.tick]
-dtype = "u64"
-shape = [1]
-
-[[node]]
-id = "sink"
-exec = "gradeflow-sink"
-inputs = { t = "src/tick" }
-restart = { policy = "on-failure", max_restarts = 5 }
-"#,
-    );
+    // The sink's restart policy would restart it, were the error not one of configuration.
+    let graph = s.graph(&format!(
+        "{TICK_TO_SINK}restart = {{ policy = \"on-failure\", max_restarts = 5 }}\n"
+    ));
     let t = Instant::now();
     let mut run = start_run_with_env(
         &s,

@@ -8,43 +8,34 @@
 //!
 //! `cargo build --release --workspace --example cloud_search && target/release/examples/cloud_search DIR [FRAMES]`
 
+use gradeflow_metrics::MetricsConfig;
 use gradeflow_metrics::cloud::{Cloud, CloudDistances, back_project};
-use gradeflow_metrics::{Intrinsics, MetricsConfig};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
-fn read_f32(path: &std::path::Path) -> (Vec<u64>, Vec<f32>) {
-    let bytes = std::fs::read(path).expect("read .npy");
-    let npy = npyz::NpyFile::new(&bytes[..]).expect("parse .npy");
-    let shape = npy.shape().to_vec();
-    (shape, npy.into_vec::<f32>().expect("float32 .npy"))
-}
+mod split;
 
 fn main() {
     let mut args = std::env::args().skip(1);
     let dir = std::path::PathBuf::from(args.next().expect("usage: cloud_search DIR [FRAMES]"));
     let frames: usize = args.next().map_or(60, |s| s.parse().expect("FRAMES"));
-    let (shape, depth) = read_f32(&dir.join("depth.npy"));
-    let (_, k) = read_f32(&dir.join("intrinsics.npy"));
-    let (h, w) = (shape[1] as usize, shape[2] as usize);
-    let n = (shape[0] as usize - 1).min(frames);
+    let split = split::Split::open(&dir);
+    let (h, w) = (split.h, split.w);
+    let n = (split.frames - 1).min(frames);
     let config = MetricsConfig::default();
     let fill = |d: f32| if d.is_finite() { d } else { config.max_depth_m };
     let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
     let names = ["next frame", "±0.3 m noise", "1 m farther"];
     let (mut tree_ms, mut grid_ms) = ([0.0f64; 3], [0.0f64; 3]);
     for i in 0..n {
-        let gt = &depth[i * h * w..(i + 1) * h * w];
-        let next: Vec<f32> = depth[(i + 1) * h * w..(i + 2) * h * w]
-            .iter()
-            .map(|&d| fill(d))
-            .collect();
+        let gt = split.depth(i);
+        let next: Vec<f32> = split.depth(i + 1).iter().map(|&d| fill(d)).collect();
         let noisy: Vec<f32> = next
             .iter()
             .map(|d| d + rng.random_range(-0.3..0.3))
             .collect();
         let farther: Vec<f32> = next.iter().map(|d| d + 1.0).collect();
-        let k = Intrinsics::from_slice(&k[i * 4..i * 4 + 4]).expect("intrinsics");
+        let k = split.intrinsics(i);
         let valid: Vec<bool> = gt.iter().map(|g| g.is_finite() && *g > 0.0).collect();
         let truth = Cloud::back_projected(gt, &valid, [h, w], config.cloud_stride, k);
         if truth.is_empty() {

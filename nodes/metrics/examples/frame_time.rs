@@ -9,29 +9,23 @@
 //!
 //! `cargo build --release --workspace --example frame_time && target/release/examples/frame_time DIR [FRAMES]`
 
-use gradeflow_metrics::{Intrinsics, MetricsConfig, Truth, evaluate, evaluate_against};
+use gradeflow_metrics::{MetricsConfig, Truth, evaluate, evaluate_against};
 use std::time::Instant;
 
-fn read_f32(path: &std::path::Path) -> (Vec<u64>, Vec<f32>) {
-    let bytes = std::fs::read(path).expect("read .npy");
-    let npy = npyz::NpyFile::new(&bytes[..]).expect("parse .npy");
-    let shape = npy.shape().to_vec();
-    (shape, npy.into_vec::<f32>().expect("float32 .npy"))
-}
+mod split;
 
 fn main() {
     let mut args = std::env::args().skip(1);
     let dir = std::path::PathBuf::from(args.next().expect("usage: frame_time DIR [FRAMES]"));
     let frames: usize = args.next().map_or(200, |s| s.parse().expect("FRAMES"));
-    let (shape, depth) = read_f32(&dir.join("depth.npy"));
-    let (_, k) = read_f32(&dir.join("intrinsics.npy"));
-    let (h, w) = (shape[1] as usize, shape[2] as usize);
-    let n = (shape[0] as usize - 1).min(frames);
+    let split = split::Split::open(&dir);
+    let (h, w) = (split.h, split.w);
+    let n = (split.frames - 1).min(frames);
     let config = MetricsConfig::default();
     let (mut alone, mut shared) = (vec![], vec![]);
     for i in 0..n {
-        let gt = &depth[i * h * w..(i + 1) * h * w];
-        let next = &depth[(i + 1) * h * w..(i + 2) * h * w];
+        let gt = split.depth(i);
+        let next = split.depth(i + 1);
         let holes: Vec<f32> = (0..h * w)
             .map(|j| {
                 if (j / w).is_multiple_of(4) {
@@ -43,7 +37,7 @@ fn main() {
             .collect();
         let farther: Vec<f32> = next.iter().map(|d| d + 1.0).collect();
         let preds = [next, &holes[..], &farther[..]];
-        let k = Intrinsics::from_slice(&k[i * 4..i * 4 + 4]).expect("intrinsics");
+        let k = split.intrinsics(i);
         // Alternate which way goes first, so neither always finds the caches warm.
         for turn in 0..2 {
             if (turn + i) % 2 == 0 {

@@ -1,0 +1,47 @@
+//! The depth maps and intrinsics of a simulated split (`gradeflow simulate DIR`), for the
+//! examples that time the metrics on it.
+
+use gradeflow_metrics::Intrinsics;
+use std::path::Path;
+
+/// A split's `depth.npy` `[frames, h, w]` and `intrinsics.npy` `[frames, 4]`.
+pub struct Split {
+    pub h: usize,
+    pub w: usize,
+    pub frames: usize,
+    depth: Vec<f32>,
+    intrinsics: Vec<f32>,
+}
+
+fn read_f32(path: &Path) -> (Vec<u64>, Vec<f32>) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let npy = npyz::NpyFile::new(&bytes[..]).expect("parse .npy");
+    let shape = npy.shape().to_vec();
+    (shape, npy.into_vec::<f32>().expect("float32 .npy"))
+}
+
+impl Split {
+    /// The split in `dir`.
+    pub fn open(dir: &Path) -> Split {
+        let (shape, depth) = read_f32(&dir.join("depth.npy"));
+        let (_, intrinsics) = read_f32(&dir.join("intrinsics.npy"));
+        Split {
+            h: shape[1] as usize,
+            w: shape[2] as usize,
+            frames: shape[0] as usize,
+            depth,
+            intrinsics,
+        }
+    }
+
+    /// Frame `i`'s ground-truth depth, `[h, w]`.
+    pub fn depth(&self, i: usize) -> &[f32] {
+        let n = self.h * self.w;
+        &self.depth[i * n..(i + 1) * n]
+    }
+
+    /// Frame `i`'s intrinsics.
+    pub fn intrinsics(&self, i: usize) -> Intrinsics {
+        Intrinsics::from_slice(&self.intrinsics[i * 4..i * 4 + 4]).expect("intrinsics")
+    }
+}
