@@ -3,9 +3,9 @@
 //! A node is a frame loop that allocates and frees the same buffers every frame. glibc's
 //! malloc hands freed blocks over 128 KiB back to the kernel (munmap), and trims the heap
 //! once its free top grows past its threshold, so the next frame faults every page back in,
-//! zeroed by the kernel. The camera simulator took about 950 such faults a frame, 4 of its
-//! 22 ms. Keeping freed memory holds the process's resident set at its loop's high-water
-//! mark, which it reaches every frame anyway.
+//! zeroed by the kernel: the camera simulator took about 950 such faults a frame
+//! (`tools/bench/budget.sh`, docs/bench/heap-and-clouds). Keeping freed memory holds the
+//! process's resident set at its loop's high-water mark, which it reaches every frame anyway.
 //!
 //! `GRADEFLOW_HEAP=system` leaves the C library's defaults: the control a benchmark runs
 //! beside the policy (`tools/bench/budget.sh` passes it through to every node).
