@@ -2,6 +2,8 @@
 V4 is what models/grade-sim/ ships, the v4 recipe's structure (issue 15: no full-resolution
 convs, GroupNorm as LayerNormalization, the radar patch embedding as a MatMul); V3 the one
 before, for export_candidates.py and compare_structures.py."""
+import ast
+
 import models as M
 
 V3 = dict(
@@ -54,6 +56,11 @@ CLASSES = {"radar_depth": M.RadarDepth, "vae_encoder": M.VaeEncoder, "vae_decode
 # with the 32x64 level's Block dropped, the same latent space at less compute (issue 17).
 FAST_AUTOENCODER = {"vae_encoder_fast": ("vae_encoder", dict(blocks=(0, 0, 0, 1))),
                     "vae_decoder_fast": ("vae_decoder", dict(blocks=(0, 0, 0, 1)))}
+
+
+def parse_overrides(pairs):
+    """["d=192", "heads=6"] -> {"d": 192, "heads": 6}: structure overrides given on a command line."""
+    return {k: ast.literal_eval(v) for k, v in (kv.split("=", 1) for kv in pairs)}
 
 
 def build_one(name, version="v4", **override):

@@ -10,17 +10,21 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common as C  # noqa: E402
 import data as D  # noqa: E402
-from config import build_one  # noqa: E402
+from config import build_one, parse_overrides  # noqa: E402
 from losses import depth_loss  # noqa: E402
 
 
 def main():
-    a = C.parser(__doc__, steps=6000, bs=8, lr=1e-3).parse_args()
+    ap = C.parser(__doc__, steps=6000, bs=8, lr=1e-3)
+    ap.add_argument("--arch", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="override config.V4's radar_depth structure, e.g. d=192 heads=6 (headroom "
+                         "experiments; the manifest records it; export.py builds only config.V4's)")
+    a = ap.parse_args()
     if C.already_done(a, "stage1"):
         return
     C.setup(a)
     s = D.open_split(a)
-    net = build_one("radar_depth")
+    net = build_one("radar_depth", **parse_overrides(a.arch))
 
     def step(idx, rng):
         return depth_loss(net(D.t_radar(s, idx)), D.t_depth(s, idx))
