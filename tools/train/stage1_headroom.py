@@ -30,7 +30,7 @@ def n_params(net):
 
 
 def predictor(ckpt, models):
-    """(predict(idx, split) -> [B,1,H,W] tensor, description) for a run."""
+    """(predict(split, idx) -> [B,1,H,W] tensor, description) for a run."""
     if ckpt == "-":
         sess = ort.InferenceSession(os.path.join(models, "radar_depth.onnx"), providers=["CPUExecutionProvider"])
         name = sess.get_inputs()[0].name
