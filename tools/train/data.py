@@ -5,6 +5,7 @@ import os
 import numpy as np
 import torch
 
+from losses import l1
 from models import MAX_DEPTH_M
 
 VAL_BUILDINGS = (27, 28, 29)  # held out of the train split for validation; the test split is never trained on
@@ -48,6 +49,14 @@ def t_radar(split, idx):
 
 def t_depth(split, idx):
     return torch.from_numpy(split.depth[idx][:, None].astype(np.float32))  # NaN = invalid
+
+
+@torch.no_grad()
+def batched_mae(predict, split, frames, batch=16):
+    """Stage 1's validation MAE: masked L1 over the valid pixels of each batch of `batch`
+    frames, the batches' mean. predict(split, idx) -> [B,1,H,W] depth in metres."""
+    return float(np.mean([float(l1(predict(split, frames[i:i + batch]), t_depth(split, frames[i:i + batch])))
+                          for i in range(0, len(frames), batch)]))
 
 
 def t_rgb(arr_u8):

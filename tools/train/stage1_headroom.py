@@ -6,10 +6,10 @@ its MAE on frames it trained on, and the shipped radar_depth.onnx's, on the same
 
 A run is NAME=CKPT, a train_stage1.py checkpoint directory (its stages/stage1.json gives the
 steps, batch and --arch it was built with); CKPT "-" is the shipped ONNX file, run on
-onnxruntime. MAE as train_stage1.py's validation computes it: masked L1 over the valid pixels
-of batches of 16, the batches' mean. "trained" is --train-frames frames spread evenly over the
-buildings every run trained on (the validation buildings excluded), so the gap between the two
-columns shows whether a run is limited by fitting or by generalising."""
+onnxruntime. MAE as train_stage1.py's validation computes it (data.batched_mae). "trained"
+is --train-frames frames spread evenly over the buildings every run trained on (the
+validation buildings excluded), so the gap between the two columns shows whether a run is
+limited by fitting or by generalising."""
 import argparse
 import json
 import os
@@ -22,7 +22,6 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import data as D  # noqa: E402
 from config import build_one, parse_overrides  # noqa: E402
-from losses import l1  # noqa: E402
 
 
 def n_params(net):
@@ -47,15 +46,9 @@ def predictor(ckpt, models):
     net.eval()
     desc = f"{args['steps']} × {args['bs']}, {n_params(net)}, {args['data']}" + (f", {' '.join(arch)}" if arch else "")
 
-    @torch.no_grad()
     def torch_predict(s, idx):
         return net(D.t_radar(s, idx))
     return torch_predict, desc
-
-
-def mae(predict, s, frames):
-    return float(np.mean([float(l1(predict(s, frames[i:i + 16]), D.t_depth(s, frames[i:i + 16])))
-                          for i in range(0, len(frames), 16)]))
 
 
 def main():
@@ -79,7 +72,8 @@ def main():
     for run in a.runs:
         name, ckpt = run.split("=", 1)
         predict, desc = predictor(ckpt, a.models)
-        print(f"| {name} | {desc} | {mae(predict, s, val):.4f} | {mae(predict, s, trained):.4f} |", flush=True)
+        maes = [D.batched_mae(predict, s, frames) for frames in (val, trained)]
+        print(f"| {name} | {desc} | {maes[0]:.4f} | {maes[1]:.4f} |", flush=True)
 
 
 if __name__ == "__main__":

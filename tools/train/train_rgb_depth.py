@@ -5,8 +5,6 @@ manifest stages/rgb_depth.json."""
 import os
 import sys
 
-import numpy as np
-import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common as C  # noqa: E402
@@ -30,11 +28,11 @@ def main():
             x, gt = x.flip(-1), gt.flip(-1)
         return depth_loss(net(x), gt)
 
-    @torch.no_grad()
     def validate():
         va = s.indices("val")
-        mae = lambda imgs: float(np.mean([depth_loss(net(D.t_rgb(imgs[va[i:i + 32]])), D.t_depth(s, va[i:i + 32]))[1]["l1"]
-                                          for i in range(0, len(va), 32)]))
+
+        def mae(imgs):
+            return D.batched_mae(lambda s, idx: net(D.t_rgb(imgs[idx])), s, va, batch=32)
         return {"val_mae_m_clear": mae(s.clear), "val_mae_m_camera": mae(s.rgb)}
 
     C.train(a, "rgb_depth", {"rgb_depth": net}, list(net.parameters()), step, ["rgb_depth"], validate)

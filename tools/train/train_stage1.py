@@ -4,9 +4,6 @@ Resumable (common.train): rerun the same command after an interruption."""
 import os
 import sys
 
-import numpy as np
-import torch
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common as C  # noqa: E402
 import data as D  # noqa: E402
@@ -29,12 +26,10 @@ def main():
     def step(idx, rng):
         return depth_loss(net(D.t_radar(s, idx)), D.t_depth(s, idx))
 
-    @torch.no_grad()
     def validate():
         va = s.indices("val")
-        maes = [depth_loss(net(D.t_radar(s, va[i:i + 16])), D.t_depth(s, va[i:i + 16]))[1]["l1"]
-                for i in range(0, len(va), 16)]
-        return {"val_mae_m": float(np.mean(maes)), "val_frames": int(len(va))}
+        mae = D.batched_mae(lambda s, idx: net(D.t_radar(s, idx)), s, va)
+        return {"val_mae_m": mae, "val_frames": int(len(va))}
 
     C.train(a, "stage1", {"radar_depth": net}, list(net.parameters()), step, ["radar_depth"], validate)
 
