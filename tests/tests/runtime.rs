@@ -762,6 +762,18 @@ contract = false
 "#
 );
 
+/// Runs `graph` with `env` and returns its log once the supervisor exits, asserting what a
+/// configuration error must give: exit status 1, within 5 s although restarts are allowed.
+fn fails_at_once(s: &Scratch, graph: &std::path::Path, env: &[(&str, &str)]) -> String {
+    let t = Instant::now();
+    let mut run = start_run_with_env(s, graph, &["--duration", "20s"], env);
+    let status = wait_for(&mut run, Duration::from_secs(15));
+    let log = log(s);
+    assert_eq!(status.code(), Some(1), "{log}");
+    assert!(t.elapsed() < Duration::from_secs(5), "{log}");
+    log
+}
+
 #[test]
 fn a_configuration_error_fails_the_graph_at_once_and_is_never_restarted() {
     let _serial = serial();
@@ -775,12 +787,7 @@ fn a_configuration_error_fails_the_graph_at_once_and_is_never_restarted() {
     let graph = s.graph(&format!(
         "{CRASHING_NODE}restart = {{ policy = \"on-failure\", max_restarts = 5 }}\n"
     ));
-    let t = Instant::now();
-    let mut run = start_run(&s, &graph, &["--duration", "20s"]);
-    let status = wait_for(&mut run, Duration::from_secs(15));
-    let log = log(&s);
-    assert_eq!(status.code(), Some(1), "{log}");
-    assert!(t.elapsed() < Duration::from_secs(5), "{log}");
+    let log = fails_at_once(&s, &graph, &[]);
     assert!(!log.contains("restarting crashy"), "{log}");
     assert!(
         log.contains(
@@ -798,17 +805,7 @@ fn a_misspelt_heap_policy_fails_each_node_at_once_as_a_configuration_error() {
     let graph = s.graph(&format!(
         "{TICK_TO_SINK}restart = {{ policy = \"on-failure\", max_restarts = 5 }}\n"
     ));
-    let t = Instant::now();
-    let mut run = start_run_with_env(
-        &s,
-        &graph,
-        &["--duration", "20s"],
-        &[("GRADEFLOW_HEAP", "sytem")],
-    );
-    let status = wait_for(&mut run, Duration::from_secs(15));
-    let log = log(&s);
-    assert_eq!(status.code(), Some(1), "{log}");
-    assert!(t.elapsed() < Duration::from_secs(5), "{log}");
+    let log = fails_at_once(&s, &graph, &[("GRADEFLOW_HEAP", "sytem")]);
     assert!(!log.contains("restarting"), "{log}");
     assert!(
         log.contains(

@@ -16,12 +16,8 @@ use std::time::Instant;
 mod split;
 
 fn main() {
-    let mut args = std::env::args().skip(1);
-    let dir = std::path::PathBuf::from(args.next().expect("usage: cloud_search DIR [FRAMES]"));
-    let frames: usize = args.next().map_or(60, |s| s.parse().expect("FRAMES"));
-    let split = split::Split::open(&dir);
+    let (split, n) = split::Split::from_args("cloud_search", 60);
     let (h, w) = (split.h, split.w);
-    let n = (split.frames - 1).min(frames);
     let config = MetricsConfig::default();
     let fill = |d: f32| if d.is_finite() { d } else { config.max_depth_m };
     let mut rng = rand_pcg::Pcg64::seed_from_u64(5);

@@ -15,12 +15,8 @@ use std::time::Instant;
 mod split;
 
 fn main() {
-    let mut args = std::env::args().skip(1);
-    let dir = std::path::PathBuf::from(args.next().expect("usage: frame_time DIR [FRAMES]"));
-    let frames: usize = args.next().map_or(200, |s| s.parse().expect("FRAMES"));
-    let split = split::Split::open(&dir);
+    let (split, n) = split::Split::from_args("frame_time", 200);
     let (h, w) = (split.h, split.w);
-    let n = (split.frames - 1).min(frames);
     let config = MetricsConfig::default();
     let (mut alone, mut shared) = (vec![], vec![]);
     for i in 0..n {

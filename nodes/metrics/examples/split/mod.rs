@@ -21,6 +21,22 @@ fn read_f32(path: &Path) -> (Vec<u64>, Vec<f32>) {
 }
 
 impl Split {
+    /// The split named on `example`'s command line (`DIR [FRAMES]`) and how many of its frames
+    /// to time: FRAMES (`default_frames` if not given), at most all but the last, since each
+    /// frame is compared with the next.
+    pub fn from_args(example: &str, default_frames: usize) -> (Split, usize) {
+        let mut args = std::env::args().skip(1);
+        let dir = args
+            .next()
+            .unwrap_or_else(|| panic!("usage: {example} DIR [FRAMES]"));
+        let frames: usize = args
+            .next()
+            .map_or(default_frames, |s| s.parse().expect("FRAMES"));
+        let split = Split::open(Path::new(&dir));
+        let n = (split.frames - 1).min(frames);
+        (split, n)
+    }
+
     /// The split in `dir`.
     pub fn open(dir: &Path) -> Split {
         let (shape, depth) = read_f32(&dir.join("depth.npy"));
